@@ -1,0 +1,45 @@
+"""Argument validation shared by the command modules: each failure is one sentence, exit code 2."""
+
+from __future__ import annotations
+
+from lilac_robot.errors import UserInputError
+from lilac_robot.intents import INTENT_IDS, TASK_IDS
+
+
+def parse_tasks(value: str) -> tuple[str, ...]:
+    """'all' or a comma-separated list of task ids -> tuple of task ids (validated)."""
+    if value.strip() == "all":
+        return TASK_IDS
+    tasks = tuple(t.strip() for t in value.split(",") if t.strip())
+    unknown = [t for t in tasks if t not in TASK_IDS]
+    if unknown or not tasks:
+        raise UserInputError(f"unknown task id {unknown[0] if unknown else value!r}; choose 'all' or any of: {', '.join(TASK_IDS)}")
+    return tasks
+
+
+def require_task(value: str) -> str:
+    """A single valid task id."""
+    if value not in TASK_IDS:
+        raise UserInputError(f"unknown task id {value!r}; choose one of: {', '.join(TASK_IDS)}")
+    return value
+
+
+def require_intent(value: str) -> str:
+    """A single valid intent id (task or correction)."""
+    if value not in INTENT_IDS:
+        raise UserInputError(f"unknown intent id {value!r}; choose one of: {', '.join(INTENT_IDS)}")
+    return value
+
+
+def require_seed(value: int) -> int:
+    """A non-negative integer seed."""
+    if value < 0:
+        raise UserInputError(f"seed must be a non-negative integer, got {value}")
+    return value
+
+
+def require_positive(name: str, value: float) -> float:
+    """A strictly positive number for the option `name`."""
+    if not value > 0:
+        raise UserInputError(f"--{name} must be positive, got {value}")
+    return value

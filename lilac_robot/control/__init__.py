@@ -1,0 +1,1 @@
+"""Controllers: latent actions (LILAC, LILA, no-language), end-effector modes, imitation."""

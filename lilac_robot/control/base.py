@@ -1,0 +1,81 @@
+"""The controller contract: what a person (or simulated user) does, and what reaches the robot.
+
+Everything a person can do reaches a controller as a `UserInput`; a controller answers each with a
+`Command` for the robot (which then passes through the safety filter). A controller also exposes
+its current *control space* so displays can draw it and simulated users can choose z.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from lilac_robot.robot.base import Observation
+
+
+@dataclass(frozen=True)
+class UserInput:
+    """One control step of human input.
+
+    Attributes:
+        z: (2,) joystick position in [-1, 1]^2 (x right, y up on the stick).
+        gripper_toggle: pressed this step: open a closed gripper or close an open one.
+        end_correction: pressed this step: drop back to the instruction's control space.
+        cycle_mode: pressed this step: next end-effector control mode.
+        stop: pressed this step: stop the session (the robot is halted first).
+        utterance: text the person said or typed this step, if any.
+    """
+
+    z: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    gripper_toggle: bool = False
+    end_correction: bool = False
+    cycle_mode: bool = False
+    stop: bool = False
+    utterance: str | None = None
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a controller asks of the robot for one control period.
+
+    Attributes:
+        twist_base: (6,) end-effector twist, m/s and rad/s, base frame.
+        gripper: 0 open, 1 closed.
+    """
+
+    twist_base: np.ndarray
+    gripper: float
+
+
+@dataclass(frozen=True)
+class ControlSpace:
+    """The linear map from joystick z to tool twist that a controller currently offers.
+
+    twist_base = basis_twist_base.T @ z, with basis_twist_base of shape (2, 6): row i is the twist
+    (m/s, rad/s, base frame) that full deflection z_i = 1 produces. `label` names what defines the
+    space ("instruction: put the banana in the basket", "mode [x, y]", ...).
+    """
+
+    basis_twist_base: np.ndarray
+    label: str
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Maps user input and the latest observation to a robot command, once per control step."""
+
+    name: str
+
+    def reset(self, observation: Observation) -> None:
+        """Forget utterances, modes and gripper state; start a new episode."""
+        ...
+
+    def step(self, user_input: UserInput, observation: Observation) -> Command:
+        """Apply this step's input and return the command to send."""
+        ...
+
+    def control_space(self, observation: Observation) -> ControlSpace | None:
+        """The current z -> twist map, or None when the controller acts on its own (imitation)."""
+        ...

@@ -1,0 +1,1 @@
+"""Episodes and datasets: format, scripted expert, generation, language annotations, LILA import."""

@@ -1,0 +1,1 @@
+"""Evaluation: experiment runner, metrics, figures, reports."""

@@ -1,0 +1,106 @@
+"""Crash-safe file output shared by every layer.
+
+A file is written to a temporary sibling, flushed and fsynced, then renamed over its target, so a
+reader sees either the old complete file or the new complete file, never a torn one. A directory
+of outputs is built under a temporary sibling and renamed into place the same way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from lilac_robot.errors import UserInputError
+
+
+def fsync_directory(directory: Path) -> None:
+    """Make a rename inside `directory` durable (no-op where directories cannot be opened)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def require_writable_parent(path: Path) -> None:
+    """Raise `UserInputError` unless `path`'s parent directory exists (or can be made) and is writable."""
+    parent = path.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UserInputError(f"cannot create the folder {parent} for {path} ({error.strerror}); choose another output path") from None
+    if not os.access(parent, os.W_OK):
+        raise UserInputError(f"the folder {parent} is not writable; choose another output path for {path.name}")
+
+
+@contextlib.contextmanager
+def atomic_path(target: Path) -> Iterator[Path]:
+    """Yield a temporary path beside `target`; on success fsync it and rename it over `target`.
+
+    On any exception the temporary file is removed and `target` is left as it was.
+    """
+    target = Path(target)
+    require_writable_parent(target)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.resolve().parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, target)
+        fsync_directory(target.resolve().parent)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_bytes_atomic(target: Path, payload: bytes) -> None:
+    """Write `payload` to `target` atomically."""
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(payload)
+
+
+def write_text_atomic(target: Path, text: str) -> None:
+    """Write UTF-8 `text` to `target` atomically."""
+    write_bytes_atomic(target, text.encode("utf-8"))
+
+
+def write_json_atomic(target: Path, value: Any) -> None:
+    """Write `value` as indented JSON (keys sorted) to `target` atomically."""
+    write_text_atomic(target, json.dumps(value, indent=2, sort_keys=True) + "\n")
+
+
+@contextlib.contextmanager
+def atomic_directory(target: Path, *, replace: bool = False) -> Iterator[Path]:
+    """Yield a fresh temporary directory beside `target`; on success rename it to `target`.
+
+    With `replace=False` an existing `target` is an error (raised before anything is written); with
+    `replace=True` it is swapped out only after the new directory is complete. On any exception the
+    temporary directory is removed and nothing new is left behind.
+    """
+    target = Path(target)
+    if target.exists() and not replace:
+        raise UserInputError(f"{target} already exists; choose a new output folder or remove it first")
+    require_writable_parent(target)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.resolve().parent))
+    try:
+        yield tmp
+        if target.exists():
+            old = target.with_name(f".{target.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(target, old)
+            os.replace(tmp, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, target)
+        fsync_directory(target.resolve().parent)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

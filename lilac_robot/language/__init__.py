@@ -1,0 +1,1 @@
+"""Language: sentence encoder, exemplar index ("unnatural language processing"), alpha gates."""

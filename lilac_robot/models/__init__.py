@@ -1,0 +1,1 @@
+"""Models: LILAC, LILA, no-language latent actions, imitation; training."""

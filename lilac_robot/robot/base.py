@@ -1,0 +1,76 @@
+"""The contract every robot backend keeps: `Observation` and the `Robot` protocol.
+
+Frames and units: everything is in the robot's *base* frame (x forward across the table, y to the
+robot's left, z up; origin at the base of link 0), in metres, radians and seconds. Quaternions are
+unit quaternions in MuJoCo's (w, x, y, z) order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+ARM_DOF = 7
+TWIST_DIM = 6
+GRIPPER_OPEN = 0.0
+GRIPPER_CLOSED = 1.0
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a backend reports about the robot and the scene at one instant.
+
+    Attributes:
+        time_s: backend clock (simulated seconds for simulation, wall seconds for hardware).
+        joint_positions: (7,) arm joint angles, rad.
+        joint_velocities: (7,) arm joint rates, rad/s.
+        ee_position_base: (3,) tool-centre-point position (between the fingertips), m.
+        ee_quat_base: (4,) tool-centre-point orientation, unit quaternion (w, x, y, z).
+        gripper_width: distance between the two fingers, m (0 closed .. 0.08 fully open).
+        object_positions_base: object name -> (3,) position, m; empty when the backend cannot know.
+        object_quats_base: object name -> (4,) orientation (w, x, y, z); empty when unknown.
+    """
+
+    time_s: float
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    ee_position_base: np.ndarray
+    ee_quat_base: np.ndarray
+    gripper_width: float
+    object_positions_base: Mapping[str, np.ndarray] = field(default_factory=dict)
+    object_quats_base: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """A robot arm with a two-finger gripper driven by end-effector twists.
+
+    `command(twist_base, gripper)` asks for the 6-D tool twist (vx, vy, vz in m/s; wx, wy, wz in
+    rad/s, base frame) to be held until the next command, and the gripper to be open (0) or
+    closed (1). A backend with `realtime = False` (simulation) advances its own clock by one
+    control period, 1 / control_rate_hz seconds, inside `command`; a backend with `realtime =
+    True` (hardware) returns at once and the caller paces the loop in wall time.
+
+    Callers never talk to a backend directly: every command passes through `SafetyFilter`.
+    """
+
+    control_rate_hz: float
+    realtime: bool
+
+    def reset(self, seed: int | None = None) -> Observation:
+        """Return to the start configuration (for simulation: the scene `seed` determines)."""
+        ...
+
+    def observe(self) -> Observation:
+        """Report the current state without moving."""
+        ...
+
+    def command(self, twist_base: np.ndarray, gripper: float) -> None:
+        """Hold `twist_base` (6,) until the next command; set the gripper open (0) / closed (1)."""
+        ...
+
+    def close(self) -> None:
+        """Stop the robot and release the backend's resources; safe to call twice."""
+        ...

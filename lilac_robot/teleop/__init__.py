@@ -1,0 +1,1 @@
+"""Teleoperation: input devices, language console, the session loop, recording."""

@@ -1,0 +1,1 @@
+"""The simulated world: MuJoCo scene, the five tasks and their success checks, rendering."""

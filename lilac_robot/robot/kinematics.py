@@ -1,0 +1,133 @@
+"""Analytic forward kinematics of the Franka Panda / FR3 arm (both share these kinematics).
+
+Franka publishes the arm's kinematics as *modified* (Craig) Denavit-Hartenberg parameters. Link
+i's frame follows link i-1's frame by
+
+    T_{i-1,i} = RotX(alpha_{i-1}) · TransX(a_{i-1}) · RotZ(theta_i) · TransZ(d_i),
+
+with theta_i = q_i for the seven revolute joints. The flange adds a fixed d = 0.107 m along
+joint 7's axis. The Franka Hand sits on the flange rotated by -pi/4 about the flange z axis, and
+its tool centre point (TCP: midway between the fingertips) lies 0.1034 m further along that axis:
+
+    T_base_flange = T_01 · T_12 · ... · T_67 · TransZ(0.107)
+    T_base_tcp    = T_base_flange · RotZ(-pi/4) · TransZ(0.1034)
+
+Lengths are metres, angles radians. Every function accepts joint arrays of shape (..., 7) (one
+configuration, a trajectory (T, 7), or any batch) and returns matching leading dimensions.
+Quaternions are (w, x, y, z) with w >= 0.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import numpy as np
+
+from lilac_robot.robot.base import ARM_DOF
+
+# Modified DH rows (a_{i-1} m, d_i m, alpha_{i-1} rad) of joints 1..7, then the flange.
+DH_A_M: Final[np.ndarray] = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088, 0.0])
+DH_D_M: Final[np.ndarray] = np.array([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0, 0.107])
+DH_ALPHA_RAD: Final[np.ndarray] = np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, 0.0])
+
+HAND_YAW_ON_FLANGE_RAD: Final[float] = -np.pi / 4
+"""Rotation of the Franka Hand about the flange z axis."""
+TCP_OFFSET_ON_FLANGE_M: Final[float] = 0.1034
+"""Distance from the flange to the point midway between the fingertips, along the flange z axis."""
+
+HOME_JOINT_POSITIONS: Final[np.ndarray] = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+"""Franka's "ready" pose (rad): hand pointing straight down, fingers across base y, ~0.3 m above the
+base plane and 0.31 m in front of the base."""
+
+JOINT_LOWER_LIMITS_RAD: Final[np.ndarray] = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
+JOINT_UPPER_LIMITS_RAD: Final[np.ndarray] = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
+"""FR3 joint position limits (rad), as published by Franka (and in franky-sim's MJCF)."""
+
+
+def _modified_dh_transforms(theta: np.ndarray, a: np.ndarray, d: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Homogeneous transforms (..., n, 4, 4) of modified DH rows; `theta` is (..., n), the rest (n,)."""
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    transforms = np.zeros(theta.shape + (4, 4))
+    transforms[..., 0, 0] = ct
+    transforms[..., 0, 1] = -st
+    transforms[..., 0, 3] = a
+    transforms[..., 1, 0] = st * ca
+    transforms[..., 1, 1] = ct * ca
+    transforms[..., 1, 2] = -sa
+    transforms[..., 1, 3] = -d * sa
+    transforms[..., 2, 0] = st * sa
+    transforms[..., 2, 1] = ct * sa
+    transforms[..., 2, 2] = ca
+    transforms[..., 2, 3] = d * ca
+    transforms[..., 3, 3] = 1.0
+    return transforms
+
+
+def _as_joint_array(joint_positions: np.ndarray) -> np.ndarray:
+    q = np.asarray(joint_positions, dtype=float)
+    if q.shape[-1:] != (ARM_DOF,):
+        raise ValueError(f"joint positions must have shape (..., {ARM_DOF}), got {q.shape}")
+    return q
+
+
+def flange_transform(joint_positions: np.ndarray) -> np.ndarray:
+    """T_base_flange (..., 4, 4) for joint positions (..., 7) in rad."""
+    q = _as_joint_array(joint_positions)
+    theta = np.concatenate([q, np.zeros(q.shape[:-1] + (1,))], axis=-1)
+    links = _modified_dh_transforms(theta, DH_A_M, DH_D_M, DH_ALPHA_RAD)
+    pose = links[..., 0, :, :]
+    for i in range(1, links.shape[-3]):
+        pose = pose @ links[..., i, :, :]
+    return pose
+
+
+def _flange_to_tcp() -> np.ndarray:
+    c, s = np.cos(HAND_YAW_ON_FLANGE_RAD), np.sin(HAND_YAW_ON_FLANGE_RAD)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, TCP_OFFSET_ON_FLANGE_M], [0, 0, 0, 1]])
+
+
+FLANGE_TO_TCP: Final[np.ndarray] = _flange_to_tcp()
+"""T_flange_tcp: RotZ(-pi/4) · TransZ(0.1034 m)."""
+
+
+def tcp_transform(joint_positions: np.ndarray) -> np.ndarray:
+    """T_base_tcp (..., 4, 4) for joint positions (..., 7) in rad."""
+    return flange_transform(joint_positions) @ FLANGE_TO_TCP
+
+
+def quat_from_rotation_matrix(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) as (w, x, y, z), w >= 0, of rotation matrices (..., 3, 3).
+
+    Shepperd's method: build the quaternion from whichever of 1 + trace, 1 + 2 R_xx - trace, ...
+    is largest, so the division is always by a number >= 1/2 (numerically stable everywhere).
+    """
+    r = np.asarray(rotation, dtype=float)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    candidates = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=-1)
+    best = np.argmax(candidates, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(candidates, best[..., None], axis=-1)[..., 0], 1e-300)) * 2  # = 4 |q_best|
+    zy, yz = r[..., 2, 1], r[..., 1, 2]
+    xz, zx = r[..., 0, 2], r[..., 2, 0]
+    yx, xy = r[..., 1, 0], r[..., 0, 1]
+    from_w = np.stack([s / 4, (zy - yz) / s, (xz - zx) / s, (yx - xy) / s], axis=-1)
+    from_x = np.stack([(zy - yz) / s, s / 4, (xy + yx) / s, (xz + zx) / s], axis=-1)
+    from_y = np.stack([(xz - zx) / s, (xy + yx) / s, s / 4, (yz + zy) / s], axis=-1)
+    from_z = np.stack([(yx - xy) / s, (xz + zx) / s, (yz + zy) / s, s / 4], axis=-1)
+    quat = np.choose(best[..., None], [from_w, from_x, from_y, from_z])
+    quat = np.where(quat[..., :1] < 0, -quat, quat)
+    return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+
+
+def _pose_from_transform(transform: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return transform[..., :3, 3].copy(), quat_from_rotation_matrix(transform[..., :3, :3])
+
+
+def flange_pose(joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flange position (..., 3) m and orientation (..., 4) (w, x, y, z) in the base frame."""
+    return _pose_from_transform(flange_transform(joint_positions))
+
+
+def tcp_pose(joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """TCP (between the fingertips) position (..., 3) m and orientation (..., 4) (w, x, y, z), base frame."""
+    return _pose_from_transform(tcp_transform(joint_positions))

@@ -61,6 +61,33 @@ class ControlSpace:
     basis_twist_base: np.ndarray
     label: str
 
+    def twist(self, z: np.ndarray) -> np.ndarray:
+        """The (6,) twist this space maps joystick `z` (2,) to: basis_twist_base.T @ z."""
+        return self.basis_twist_base.T @ np.asarray(z, dtype=float)
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """What a controller currently does, for on-screen overlays and session logs.
+
+    Attributes:
+        controller: the controller's name ("lilac", "endeff", ...).
+        instruction: the utterance defining the task-level control space, if any.
+        correction: the correction in force on top of the instruction, if any.
+        exemplar: the training exemplar the utterance in force was mapped onto, if any.
+        alpha: the gate value of the utterance in force (1 instruction, 0.5 in-between, 0 correction).
+        mode: the end-effector control mode ("[x, y]", ...), if the controller has modes.
+        message: the latest notice for the person (a rejected utterance and its closest exemplars).
+    """
+
+    controller: str
+    instruction: str | None = None
+    correction: str | None = None
+    exemplar: str | None = None
+    alpha: float | None = None
+    mode: str | None = None
+    message: str | None = None
+
 
 @runtime_checkable
 class Controller(Protocol):
@@ -78,4 +105,8 @@ class Controller(Protocol):
 
     def control_space(self, observation: Observation) -> ControlSpace | None:
         """The current z -> twist map, or None when the controller acts on its own (imitation)."""
+        ...
+
+    def status(self) -> ControllerStatus:
+        """What the controller does now (instruction, correction, exemplar, alpha, mode)."""
         ...

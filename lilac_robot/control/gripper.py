@@ -1,0 +1,22 @@
+"""The gripper toggle every controller shares: one button opens a closed gripper and closes an open one."""
+
+from __future__ import annotations
+
+from lilac_robot.robot.base import GRIPPER_CLOSED, GRIPPER_OPEN
+
+
+class GripperToggle:
+    """Holds the commanded gripper state (0 open, 1 closed) and flips it on each button press."""
+
+    def __init__(self, initial: float = GRIPPER_OPEN) -> None:
+        self.command = float(initial)
+
+    def reset(self, initial: float = GRIPPER_OPEN) -> None:
+        """Start over with the gripper commanded to `initial`."""
+        self.command = float(initial)
+
+    def update(self, pressed: bool) -> float:
+        """Flip the command if `pressed`; return the command in force."""
+        if pressed:
+            self.command = GRIPPER_OPEN if self.command >= 0.5 else GRIPPER_CLOSED
+        return self.command

@@ -1,0 +1,167 @@
+"""Latent-action controllers: LILAC (with the utterance stack), LILA, and no-language.
+
+A latent-action model maps the 2-D joystick input z to an action through a control space that
+depends on the state and (for LILA/LILAC) an utterance: a_hat = z_0 B_0 + z_1 B_1, with B the
+(2, d) basis `basis(observation, parse)` in action units per control step. For the `ee-delta`
+action space an action [dp (m), rotvec (rad)] over one model control period becomes a twist
+(m/s, rad/s, base frame) as twist_base = action * f_model, f_model the model's control rate in Hz,
+so the joystick commands the same velocity whatever rate the session runs at.
+
+The utterance lifecycle (LILAC):
+    * the first accepted utterance is the instruction;
+    * a later accepted utterance whose gate says alpha = 1 is a new instruction: it replaces the stack;
+    * any other accepted utterance pushes a correction;
+    * "end correction" pops the top correction (never the instruction).
+LILA keeps one utterance: each accepted utterance replaces the last. No-language ignores
+utterances and offers one fixed control space. In every variant a rejected utterance (too far
+from every training exemplar) leaves the control space as it was and is reported, with its
+closest exemplars, in `status().message`.
+
+An utterance parsed at step t changes the control space from step t + 1 on: the z of step t was
+chosen by a person looking at the old space, so step t's command still uses the old space.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from lilac_robot.control.base import Command, ControllerStatus, ControlSpace, UserInput
+from lilac_robot.control.gripper import GripperToggle
+from lilac_robot.errors import UserInputError
+from lilac_robot.robot.base import TWIST_DIM, Observation
+
+LatentVariant = Literal["lilac", "lila", "nolang"]
+INSTRUCTION_ALPHA = 1.0
+
+
+class ParseLike(Protocol):
+    """What the models runtime's `ParseResult` offers (see `lilac_robot.models.runtime`)."""
+
+    utterance: str
+    exemplar: str
+    intent: str
+    similarity: float
+    accepted: bool
+    alpha: float
+    closest: Sequence[Any]
+
+
+class LatentActionModel(Protocol):
+    """The part of `LatentActionRuntime` a controller uses."""
+
+    kind: str
+    action_space: str
+    control_rate_hz: float
+
+    def parse(self, text: str) -> ParseLike: ...
+
+    def basis(self, observation: Observation, parse: ParseLike | None) -> np.ndarray: ...
+
+    def decode(self, observation: Observation, parse: ParseLike | None, z: np.ndarray) -> np.ndarray: ...
+
+
+def describe_closest(closest: Sequence[Any], limit: int = 3) -> str:
+    """'"a" (0.61), "b" (0.58)' from (exemplar, similarity) pairs or objects with those attributes."""
+    parts = []
+    for item in list(closest)[:limit]:
+        text, similarity = (item.exemplar, item.similarity) if hasattr(item, "exemplar") else (item[0], item[1])
+        parts.append(f'"{text}" ({float(similarity):.2f})')
+    return ", ".join(parts)
+
+
+class LatentActionController:
+    """Joystick z -> twist through a learned control space chosen by language."""
+
+    def __init__(self, model: LatentActionModel, variant: LatentVariant) -> None:
+        if variant not in ("lilac", "lila", "nolang"):
+            raise UserInputError(f"unknown latent-action controller {variant!r}; choose lilac, lila or nolang")
+        if model.action_space != "ee-delta":
+            raise UserInputError(
+                f"teleoperation needs a run trained on ee-delta actions, this one uses {model.action_space}; train with --action-space ee-delta"
+            )
+        self.model = model
+        self.name: str = variant
+        self.variant: LatentVariant = variant
+        self.stack: list[ParseLike] = []
+        self.rejected: ParseLike | None = None
+        self._gripper = GripperToggle()
+        self._to_twist = float(model.control_rate_hz)
+
+    # -- the utterance lifecycle -------------------------------------------------------------
+    def _apply_utterance(self, text: str) -> ParseLike | None:
+        if self.variant == "nolang":
+            return None
+        parse = self.model.parse(text)
+        if not parse.accepted:
+            self.rejected = parse
+            return parse
+        self.rejected = None
+        if self.variant == "lila" or not self.stack or float(parse.alpha) >= INSTRUCTION_ALPHA:
+            self.stack = [parse]
+        else:
+            self.stack.append(parse)
+        return parse
+
+    def _end_correction(self) -> None:
+        if self.variant == "lilac" and len(self.stack) > 1:
+            self.stack.pop()
+
+    @property
+    def active_parse(self) -> ParseLike | None:
+        """The utterance whose control space is in force (top of the stack), if any."""
+        return self.stack[-1] if self.stack else None
+
+    @property
+    def has_control_space(self) -> bool:
+        """No-language always has one; LILA/LILAC only once an instruction was accepted."""
+        return self.variant == "nolang" or bool(self.stack)
+
+    # -- the Controller protocol -------------------------------------------------------------
+    def reset(self, observation: Observation) -> None:
+        """Forget every utterance and open the gripper."""
+        self.stack = []
+        self.rejected = None
+        self._gripper.reset()
+
+    def step(self, user_input: UserInput, observation: Observation) -> Command:
+        """Command z through the space in force, then apply this step's utterance / end-correction."""
+        gripper = self._gripper.update(user_input.gripper_toggle)
+        if self.has_control_space:
+            action = np.asarray(self.model.decode(observation, self.active_parse, np.asarray(user_input.z, dtype=float)), dtype=float)
+            twist_base = action * self._to_twist
+        else:
+            twist_base = np.zeros(TWIST_DIM)
+        if user_input.end_correction:
+            self._end_correction()
+        if user_input.utterance is not None and user_input.utterance.strip():
+            self._apply_utterance(user_input.utterance.strip())
+        return Command(twist_base=twist_base, gripper=gripper)
+
+    def control_space(self, observation: Observation) -> ControlSpace | None:
+        """The (2, 6) twist basis of the utterance in force; None before the first instruction."""
+        if not self.has_control_space:
+            return None
+        basis = np.asarray(self.model.basis(observation, self.active_parse), dtype=float) * self._to_twist
+        parse = self.active_parse
+        label = "no language" if parse is None else f"{'correction' if len(self.stack) > 1 else 'instruction'}: {parse.utterance}"
+        return ControlSpace(basis_twist_base=basis, label=label)
+
+    def status(self) -> ControllerStatus:
+        """Instruction, correction, exemplar and alpha in force, and any rejected utterance."""
+        message = None
+        if self.rejected is not None:
+            message = f'not understood: "{self.rejected.utterance}"; closest: {describe_closest(self.rejected.closest)}'
+        elif not self.has_control_space:
+            message = "type an instruction"
+        parse = self.active_parse
+        return ControllerStatus(
+            controller=self.name,
+            instruction=self.stack[0].utterance if self.stack else None,
+            correction=self.stack[-1].utterance if len(self.stack) > 1 else None,
+            exemplar=parse.exemplar if parse is not None else None,
+            alpha=float(parse.alpha) if parse is not None else None,
+            message=message,
+        )

@@ -1,0 +1,156 @@
+"""Latent-action controllers: the LILAC utterance stack, LILA replacement, no-language, rejections.
+
+The stack logic is tested against a small deterministic model (`TableModel`) that this test
+builds: it stands in for a trained `LatentActionRuntime` because the properties tested here
+(which utterance's control space is in force, when it changes, how actions become twists) are
+the controller's, and a fixed, known basis per intent makes them exactly checkable. The real
+runtime is exercised in the session tests.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from lilac_robot.control.base import UserInput
+from lilac_robot.control.latent import LatentActionController
+from lilac_robot.errors import UserInputError
+from lilac_robot.intents import alpha_label, correction_twist_base
+from lilac_robot.robot.base import Observation
+
+MODEL_RATE_HZ = 10.0
+UTTERANCES = {
+    "put the banana in the basket": "pick-banana",
+    "pour the coffee": "pour-coffee",
+    "go left": "left",
+    "go up": "up",
+    "lower the bowl": "lower-bowl",
+}
+
+
+@dataclass
+class Parse:
+    utterance: str
+    exemplar: str
+    intent: str
+    similarity: float
+    accepted: bool
+    alpha: float
+    gate: str = "table"
+    closest: list = field(default_factory=list)
+
+
+class TableModel:
+    """Deterministic stand-in: a fixed utterance table and a known (2, 6) basis per intent."""
+
+    kind = "lilac"
+    action_space = "ee-delta"
+    control_rate_hz = MODEL_RATE_HZ
+
+    def parse(self, text: str) -> Parse:
+        if text in UTTERANCES:
+            intent = UTTERANCES[text]
+            return Parse(text, text, intent, 1.0, True, alpha_label(intent))
+        return Parse(text, "go left", "left", 0.2, False, 0.0, closest=[("go left", 0.2), ("go up", 0.1)])
+
+    def basis(self, observation, parse):
+        step = 0.01  # m per control step at full deflection
+        if parse is None:
+            return step * np.eye(6)[:2]
+        if parse.intent in ("left", "up"):
+            return step * np.stack([correction_twist_base(parse.intent), np.eye(6)[5]])
+        # Instructions and in-between: grounded in the state (depends on the TCP position).
+        toward = np.concatenate([-observation.ee_position_base, np.zeros(3)])
+        return step * np.stack([toward / np.linalg.norm(toward), np.eye(6)[3]]) * (2.0 if parse.intent == "pour-coffee" else 1.0)
+
+    def decode(self, observation, parse, z):
+        return self.basis(observation, parse).T @ z
+
+
+def _observation() -> Observation:
+    return Observation(0.0, np.zeros(7), np.zeros(7), np.array([0.3, 0.0, 0.4]), np.array([0.0, 1.0, 0.0, 0.0]), 0.08)
+
+
+def _run(controller, inputs):
+    obs = _observation()
+    return [controller.step(user_input, obs) for user_input in inputs], obs
+
+
+def test_lilac_stack_push_takes_effect_next_step_and_end_correction_pops():
+    model = TableModel()
+    controller = LatentActionController(model, "lilac")
+    obs = _observation()
+    controller.reset(obs)
+    z = np.array([1.0, 0.0])
+    # No instruction yet: no control space, zero motion.
+    assert controller.control_space(obs) is None
+    assert not controller.step(UserInput(z=z, utterance="put the banana in the basket"), obs).twist_base.any()
+    instruction_twist = model.decode(obs, model.parse("put the banana in the basket"), z) * MODEL_RATE_HZ
+    np.testing.assert_allclose(controller.step(UserInput(z=z), obs).twist_base, instruction_twist)
+    # The correction is parsed at this step; this step still uses the instruction's space.
+    np.testing.assert_allclose(controller.step(UserInput(z=z, utterance="go left"), obs).twist_base, instruction_twist)
+    np.testing.assert_allclose(controller.step(UserInput(z=z), obs).twist_base, [0, 0.1, 0, 0, 0, 0])
+    status = controller.status()
+    assert (status.instruction, status.correction, status.alpha) == ("put the banana in the basket", "go left", 0.0)
+    # A second correction stacks on the first; end-correction pops back one level at a time.
+    controller.step(UserInput(utterance="go up"), obs)
+    np.testing.assert_allclose(controller.control_space(obs).twist(z), [0, 0, 0.1, 0, 0, 0])
+    controller.step(UserInput(end_correction=True), obs)
+    np.testing.assert_allclose(controller.control_space(obs).twist(z), [0, 0.1, 0, 0, 0, 0])
+    controller.step(UserInput(end_correction=True), obs)
+    np.testing.assert_allclose(controller.step(UserInput(z=z), obs).twist_base, instruction_twist)
+    # End-correction never pops the instruction.
+    controller.step(UserInput(end_correction=True), obs)
+    assert controller.status().instruction == "put the banana in the basket"
+    assert controller.status().correction is None
+
+
+def test_lilac_in_between_pushes_but_a_new_instruction_replaces_the_stack():
+    controller = LatentActionController(TableModel(), "lilac")
+    _, obs = _run(controller, [UserInput(utterance="put the banana in the basket"), UserInput(utterance="lower the bowl")])
+    assert [p.intent for p in controller.stack] == ["pick-banana", "lower-bowl"]
+    controller.step(UserInput(utterance="pour the coffee"), obs)
+    assert [p.intent for p in controller.stack] == ["pour-coffee"]
+    assert controller.status().correction is None
+
+
+def test_rejected_utterance_keeps_the_space_and_reports_closest_exemplars():
+    controller = LatentActionController(TableModel(), "lilac")
+    _, obs = _run(controller, [UserInput(utterance="put the banana in the basket")])
+    before = controller.control_space(obs).basis_twist_base.copy()
+    controller.step(UserInput(utterance="dance a little"), obs)
+    np.testing.assert_array_equal(controller.control_space(obs).basis_twist_base, before)
+    message = controller.status().message
+    assert "dance a little" in message and '"go left" (0.20)' in message
+    # The next accepted utterance clears the notice.
+    controller.step(UserInput(utterance="go up"), obs)
+    assert controller.status().message is None
+
+
+def test_lila_replaces_the_utterance_and_has_no_end_correction():
+    controller = LatentActionController(TableModel(), "lila")
+    _, obs = _run(controller, [UserInput(utterance="put the banana in the basket"), UserInput(utterance="go left")])
+    assert [p.intent for p in controller.stack] == ["left"]
+    controller.step(UserInput(end_correction=True), obs)
+    assert [p.intent for p in controller.stack] == ["left"]
+
+
+def test_nolang_has_one_fixed_space_and_ignores_language():
+    model = TableModel()
+    controller = LatentActionController(model, "nolang")
+    commands, obs = _run(controller, [UserInput(z=np.array([1.0, 0.0])), UserInput(z=np.array([1.0, 0.0]), utterance="go left")])
+    np.testing.assert_allclose(commands[0].twist_base, [0.1, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(controller.control_space(obs).twist(np.array([1.0, 0.0])), [0.1, 0, 0, 0, 0, 0])
+    assert controller.stack == []
+
+
+def test_gripper_toggle_and_bad_configuration():
+    controller = LatentActionController(TableModel(), "lilac")
+    commands, _ = _run(controller, [UserInput(gripper_toggle=True), UserInput(), UserInput(gripper_toggle=True)])
+    assert [c.gripper for c in commands] == [1.0, 1.0, 0.0]
+    with pytest.raises(UserInputError, match="unknown latent-action controller"):
+        LatentActionController(TableModel(), "imitation")
+    joint_model = TableModel()
+    joint_model.action_space = "joint-delta"
+    with pytest.raises(UserInputError, match="ee-delta"):
+        LatentActionController(joint_model, "lilac")

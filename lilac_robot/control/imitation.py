@@ -45,6 +45,8 @@ class ImitationController:
         self.policy = policy
         self.parse: ParseLike | None = None
         self.rejected: ParseLike | None = None
+        self.last_parse: ParseLike | None = None
+        """The parse of the utterance given at the latest step (None if that step had none)."""
         self._gripper = GripperToggle()
         self._gripper_manual = False
 
@@ -52,6 +54,7 @@ class ImitationController:
         """Forget the conditioning utterance; the gripper returns to the policy."""
         self.parse = None
         self.rejected = None
+        self.last_parse = None
         self._gripper.reset()
         self._gripper_manual = False
 
@@ -68,8 +71,9 @@ class ImitationController:
             gripper = self._gripper.update(user_input.gripper_toggle)
         else:
             gripper = self._gripper.command = float(policy_gripper)
+        self.last_parse = None
         if user_input.utterance is not None and user_input.utterance.strip():
-            parse = self.policy.parse(user_input.utterance.strip())
+            parse = self.last_parse = self.policy.parse(user_input.utterance.strip())
             if parse.accepted:
                 self.parse, self.rejected = parse, None
             else:

@@ -87,6 +87,8 @@ class LatentActionController:
         self.variant: LatentVariant = variant
         self.stack: list[ParseLike] = []
         self.rejected: ParseLike | None = None
+        self.last_parse: ParseLike | None = None
+        """The parse of the utterance given at the latest step (None if that step had none)."""
         self._gripper = GripperToggle()
         self._to_twist = float(model.control_rate_hz)
 
@@ -124,6 +126,7 @@ class LatentActionController:
         """Forget every utterance and open the gripper."""
         self.stack = []
         self.rejected = None
+        self.last_parse = None
         self._gripper.reset()
 
     def step(self, user_input: UserInput, observation: Observation) -> Command:
@@ -136,8 +139,9 @@ class LatentActionController:
             twist_base = np.zeros(TWIST_DIM)
         if user_input.end_correction:
             self._end_correction()
+        self.last_parse = None
         if user_input.utterance is not None and user_input.utterance.strip():
-            self._apply_utterance(user_input.utterance.strip())
+            self.last_parse = self._apply_utterance(user_input.utterance.strip())
         return Command(twist_base=twist_base, gripper=gripper)
 
     def control_space(self, observation: Observation) -> ControlSpace | None:

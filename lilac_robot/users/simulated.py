@@ -1,0 +1,334 @@
+"""A simulated user: privileged task knowledge in, `UserInput`s out, the same rules for every method.
+
+The user never touches the robot or the scene. Each control step it looks at the observation and
+the controller's current control space (what a person sees on the robot and the overlay) and:
+
+1. *Wants*: the scripted expert's command for this observation (`data.expert.ScriptedExpert`),
+   a twist w (base frame) and a gripper state. The expert re-plans from the observation, so it
+   keeps giving a sensible w however imperfectly the robot has been driven.
+2. *Speaks* the instruction at the start (methods with language): a phrasing of the task from the
+   evaluation vocabulary, or, in the `ambiguous` condition, an underspecified one. If no control
+   space appears within `rephrase_time_s` (the utterance was not understood) it says another.
+3. *Steers*: z* = the box-constrained least-squares z reproducing w through the control space
+   (`decisions.best_joystick`); the achievable motion is a = B^T z*. Without a control space
+   (imitation) a is the motion it sees the robot make.
+4. *Grips*: presses the gripper toggle when the expert's gripper state differs from the state the
+   user has commanded (methods with a gripper button).
+5. *Corrects* (methods that accept corrections): when progress(a, w) < `stuck_progress` for
+   `stuck_time_s`, it names the missing direction: the pure correction (or `tilt-cup` while
+   pouring) with the largest component of the residual w - a (`decisions.missing_direction`),
+   phrased from the vocabulary. It ends the correction (end-correction button, or repeating the
+   instruction where the method has no button) when w stays misaligned with the correction's
+   direction for `end_time_s`, when stuck inside the correction, or after `max_correction_s`.
+6. *Switches modes* (end-effector control): stays at least `mode_dwell_s` in a mode; then, if a
+   mode it has seen offers progress better by `mode_switch_margin`, presses "cycle" until it is
+   there; if the current mode is stuck and not every mode has been seen, cycles to explore.
+
+Imperfections (`profiles.UserProfile`) act only on what leaves the user: smoothing and noise on z,
+a reaction delay on the whole `UserInput`, and occasionally the wrong phrasing for a correction.
+Randomness comes from one `numpy.random.Generator` seeded per episode, so episodes are repeatable.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+
+from lilac_robot.control.base import Command, ControlSpace, UserInput
+from lilac_robot.intents import CORRECTION_IDS, correction_twist_base
+from lilac_robot.robot.base import Observation
+from lilac_robot.users.decisions import best_joystick, direction_alignment, missing_direction, progress, twist_weights, weighted_norm
+from lilac_robot.users.profiles import DecisionRules, UserProfile
+from lilac_robot.users.vocabulary import Vocabulary
+
+CorrectionEnd = Literal["button", "repeat-instruction"]
+POUR_TASKS = ("pour-cereal", "pour-coffee")
+TILT_INTENT = "tilt-cup"
+
+
+class Planner(Protocol):
+    """Where "the motion I want" comes from: the scripted expert's interface."""
+
+    def reset(self, observation: Observation) -> None: ...
+
+    def act(self, observation: Observation) -> Command: ...
+
+
+@dataclass(frozen=True)
+class MethodTraits:
+    """What a method lets a person do (the interface, not a per-method tuning of the rules).
+
+    Attributes:
+        speaks_instruction: the method takes a language instruction.
+        correction_end: how a correction is ended, or None if the method takes no corrections.
+        joystick: the person steers with z through a control space.
+        modes: the method has end-effector modes to cycle.
+        gripper_button: the person operates the gripper.
+    """
+
+    speaks_instruction: bool
+    correction_end: CorrectionEnd | None
+    joystick: bool
+    modes: bool = False
+    gripper_button: bool = True
+
+
+# LILA takes no corrections: as in the paper's user study, it holds one instruction per episode.
+METHOD_TRAITS: dict[str, MethodTraits] = {
+    "lilac": MethodTraits(speaks_instruction=True, correction_end="button", joystick=True),
+    "lila": MethodTraits(speaks_instruction=True, correction_end=None, joystick=True),
+    "nolang": MethodTraits(speaks_instruction=False, correction_end=None, joystick=True),
+    "endeff": MethodTraits(speaks_instruction=False, correction_end=None, joystick=True, modes=True),
+    "imitation": MethodTraits(speaks_instruction=True, correction_end="repeat-instruction", joystick=False, gripper_button=False),
+}
+
+
+def _reached(timer_s: float, threshold_s: float) -> bool:
+    """Whether a timer summed from control periods has reached a threshold (robust to float sums)."""
+    return timer_s + 1e-9 >= threshold_s
+
+
+def observed_twist_base(previous: Observation, current: Observation) -> np.ndarray:
+    """The TCP twist (m/s, rad/s, base frame) between two observations, by finite differences."""
+    dt = current.time_s - previous.time_s
+    if dt <= 0:
+        return np.zeros(6)
+    linear = (np.asarray(current.ee_position_base) - np.asarray(previous.ee_position_base)) / dt
+    w0, v0 = previous.ee_quat_base[0], np.asarray(previous.ee_quat_base[1:])
+    w1, v1 = current.ee_quat_base[0], np.asarray(current.ee_quat_base[1:])
+    # relative rotation q_rel = q1 * conj(q0); its rotation vector / dt is the angular velocity
+    rel_w = w1 * w0 + v1 @ v0
+    rel_v = -w1 * v0 + w0 * v1 - np.cross(v1, v0)
+    if rel_w < 0:
+        rel_w, rel_v = -rel_w, -rel_v
+    sin_half = float(np.linalg.norm(rel_v))
+    angle = 2.0 * np.arctan2(sin_half, rel_w)
+    angular = rel_v / sin_half * angle / dt if sin_half > 1e-12 else np.zeros(3)
+    return np.concatenate([linear, angular])
+
+
+class SimulatedUser:
+    """An input source for the session loop: `reset(observation)`, then `poll(observation, space)`.
+
+    Counters and the episode story: `corrections`, `mode_switches`, `correction_active` (True while
+    a correction the user said is in force, as far as the user knows), `events` ((time s, text)).
+    """
+
+    def __init__(
+        self,
+        task: str,
+        method: str,
+        profile: UserProfile,
+        vocabulary: Vocabulary,
+        seed: int,
+        control_rate_hz: float,
+        *,
+        ambiguous: bool = False,
+        rules: DecisionRules = DecisionRules(),
+        planner: Planner | None = None,
+    ) -> None:
+        """`planner` defaults to `ScriptedExpert(task)`; tests may pass a fixed plan instead."""
+        if method not in METHOD_TRAITS:
+            raise ValueError(f"unknown method {method!r}; known: {', '.join(METHOD_TRAITS)}")
+        self.task, self.method, self.profile, self.vocabulary = task, method, profile, vocabulary
+        self.traits = METHOD_TRAITS[method]
+        self.rules, self.ambiguous = rules, ambiguous
+        self.dt = 1.0 / control_rate_hz
+        self.weights = twist_weights(rules.angular_weight_m_per_rad)
+        self.delay_steps = int(round(profile.reaction_delay_s * control_rate_hz))
+        self.rng = np.random.default_rng(seed)
+        if planner is None:
+            from lilac_robot.data.expert import ScriptedExpert  # the world's expert loads MuJoCo helpers
+
+            planner = ScriptedExpert(task)
+        self.expert: Planner = planner
+        self._candidates = {intent: correction_twist_base(intent) for intent in CORRECTION_IDS}
+
+    # -- episode state -------------------------------------------------------------------------
+    def reset(self, observation: Observation) -> None:
+        """Start an episode at `observation`: nothing said, gripper open, first mode."""
+        self.expert.reset(observation)
+        self.corrections = 0
+        self.mode_switches = 0
+        self.correction_active = False
+        self.events: list[tuple[float, str]] = []
+        self.want: Command | None = None
+        self._instruction: str | None = None
+        self._since_spoken_s = 0.0
+        self._gripper_closed = False
+        self._z = np.zeros(2)
+        self._stuck_s = 0.0
+        self._correction_intent: str | None = None
+        self._correction_direction = np.zeros(6)
+        self._in_correction_s = 0.0
+        self._misaligned_s = 0.0
+        self._previous: Observation | None = None
+        self._mode_bases: dict[str, np.ndarray] = {}
+        self._mode_order: list[str] = []
+        self._all_modes_seen = False
+        self._mode_target: str | None = None
+        self._in_mode_s = 0.0
+        self._pending: deque[UserInput] = deque(UserInput() for _ in range(self.delay_steps))
+
+    def close(self) -> None:
+        """Nothing to release (the `InputSource` protocol)."""
+
+    def _say(self, time_s: float, text: str, description: str) -> None:
+        self.events.append((time_s, f'{description}: "{text}"'))
+
+    def _phrase(self, intent: str) -> str:
+        options = self.vocabulary.phrasings[intent]
+        return options[int(self.rng.integers(len(options)))]
+
+    def _instruction_text(self) -> str:
+        pool = self.vocabulary.ambiguous[self.task] if self.ambiguous and self._instruction is None else self.vocabulary.phrasings[self.task]
+        choices = [text for text in pool if text != self._instruction] or list(pool)
+        return choices[int(self.rng.integers(len(choices)))]
+
+    # -- one step --------------------------------------------------------------------------------
+    def poll(self, observation: Observation, control_space: ControlSpace | None) -> UserInput:
+        """This step's input (decided now, delivered after the user's reaction delay)."""
+        decision = self._decide(observation, control_space)
+        self._previous = observation
+        self._pending.append(decision)
+        return self._pending.popleft()
+
+    def _decide(self, observation: Observation, space: ControlSpace | None) -> UserInput:
+        t = observation.time_s
+        self.want = self.expert.act(observation)
+        want_twist = np.asarray(self.want.twist_base, dtype=float)
+        utterance: str | None = None
+        end_correction = cycle_mode = gripper_toggle = False
+
+        # Instruction (and re-phrasing it when it was not understood).
+        if self.traits.speaks_instruction:
+            self._since_spoken_s += self.dt
+            not_understood = self.traits.joystick and space is None and _reached(self._since_spoken_s, self.rules.rephrase_time_s)
+            if self._instruction is None or not_understood:
+                first = self._instruction is None
+                self._instruction = utterance = self._instruction_text()
+                self._since_spoken_s = 0.0
+                self._say(t, utterance, "gave the instruction" if first else "rephrased the instruction")
+
+        # Steering: the best z through the space in force, and what it achieves.
+        if self.traits.joystick and space is not None:
+            z_target = best_joystick(space.basis_twist_base, want_twist, self.weights)
+            achieved = space.twist(z_target)
+        else:
+            z_target = np.zeros(2)
+            achieved = observed_twist_base(self._previous, observation) if self._previous is not None else want_twist
+        wants_motion = weighted_norm(want_twist, self.weights) >= self.rules.min_want_mps
+        stuck_now = wants_motion and progress(achieved, want_twist, self.weights) < self.rules.stuck_progress
+        self._stuck_s = self._stuck_s + self.dt if stuck_now else 0.0
+
+        # Gripper.
+        wants_closed = float(self.want.gripper) > 0.5
+        if self.traits.gripper_button and wants_closed != self._gripper_closed:
+            gripper_toggle = True
+            self._gripper_closed = wants_closed
+            self.events.append((t, "closed the gripper" if wants_closed else "opened the gripper"))
+
+        # Corrections.
+        if self.traits.correction_end is not None and utterance is None and self._instruction is not None:
+            if self.correction_active:
+                end, utterance = self._maybe_end_correction(t, want_twist)
+                end_correction = end and self.traits.correction_end == "button"
+            elif _reached(self._stuck_s, self.rules.stuck_time_s):
+                utterance = self._start_correction(t, want_twist - achieved)
+
+        # End-effector modes.
+        if self.traits.modes and space is not None and wants_motion:
+            cycle_mode = self._maybe_cycle_mode(t, space, want_twist)
+            if cycle_mode:
+                z_target = np.zeros(2)  # the press changes the mode this step: let go of the stick
+
+        z = self.profile.smoothing * self._z + (1.0 - self.profile.smoothing) * z_target
+        self._z = z
+        if self.profile.input_noise_std > 0:
+            z = z + self.rng.normal(0.0, self.profile.input_noise_std, size=2)
+        return UserInput(z=np.clip(z, -1.0, 1.0), gripper_toggle=gripper_toggle, end_correction=end_correction,
+                         cycle_mode=cycle_mode, utterance=utterance)
+
+    def _start_correction(self, t: float, residual_twist: np.ndarray) -> str:
+        candidates = dict(self._candidates)
+        if self.task in POUR_TASKS and self._gripper_closed and TILT_INTENT in self.vocabulary.phrasings:
+            tilt = np.concatenate([np.zeros(3), residual_twist[3:5], [0.0]])  # roll/pitch part of the residual
+            candidates[TILT_INTENT] = tilt
+        intent, _ = missing_direction(residual_twist, candidates, self.weights)
+        spoken_intent = intent
+        if self.rng.random() < self.profile.wrong_phrasing_prob:
+            others = [i for i in CORRECTION_IDS if i != intent]
+            spoken_intent = others[int(self.rng.integers(len(others)))]
+        text = self._phrase(spoken_intent)
+        self.corrections += 1
+        self.correction_active = True
+        self._correction_intent = intent
+        self._correction_direction = candidates[intent]
+        self._in_correction_s = self._misaligned_s = 0.0
+        self._stuck_s = 0.0
+        self._say(t, text, f"said a correction ({intent})" if spoken_intent == intent else f"misspoke a correction (meant {intent})")
+        return text
+
+    def _maybe_end_correction(self, t: float, want_twist: np.ndarray) -> tuple[bool, str | None]:
+        """(end now?, utterance to say when the method ends corrections by repeating the instruction)."""
+        self._in_correction_s += self.dt
+        aligned = direction_alignment(want_twist, self._correction_direction, self.weights) >= self.rules.end_alignment
+        self._misaligned_s = 0.0 if aligned else self._misaligned_s + self.dt
+        reason = None
+        if _reached(self._misaligned_s, self.rules.end_time_s):
+            reason = "no longer needed"
+        elif _reached(self._stuck_s, self.rules.stuck_time_s):
+            reason = "not helping"
+        elif _reached(self._in_correction_s, self.rules.max_correction_s):
+            reason = "held too long"
+        if reason is None:
+            return False, None
+        self.correction_active = False
+        self._stuck_s = 0.0
+        self.events.append((t, f"ended the correction ({self._correction_intent}: {reason})"))
+        if self.traits.correction_end == "repeat-instruction":
+            assert self._instruction is not None
+            self._say(t, self._instruction, "repeated the instruction")
+            return True, self._instruction
+        return True, None
+
+    def _maybe_cycle_mode(self, t: float, space: ControlSpace, want_twist: np.ndarray) -> bool:
+        if any(pending.cycle_mode for pending in self._pending):
+            return False  # wait until the last press has reached the controller
+        label = space.label
+        if label not in self._mode_bases:
+            self._mode_bases[label] = np.asarray(space.basis_twist_base, dtype=float)
+            self._mode_order.append(label)
+        elif self._mode_order and label == self._mode_order[0] and len(self._mode_order) > 1:
+            self._all_modes_seen = True
+        if self._mode_target is not None and label != self._mode_target:
+            return self._press_cycle(t)
+        if self._mode_target == label:
+            self._mode_target = None
+            self._in_mode_s = 0.0
+        self._in_mode_s += self.dt
+        if not _reached(self._in_mode_s, self.rules.mode_dwell_s):
+            return False
+
+        def mode_progress(basis: np.ndarray) -> float:
+            z = best_joystick(basis, want_twist, self.weights)
+            return progress(basis.T @ z, want_twist, self.weights)
+
+        current = mode_progress(self._mode_bases[label])
+        best_label = max(self._mode_bases, key=lambda name: mode_progress(self._mode_bases[name]))
+        if best_label != label and mode_progress(self._mode_bases[best_label]) > current + self.rules.mode_switch_margin:
+            self._mode_target = best_label
+            return self._press_cycle(t)
+        if current < self.rules.stuck_progress and not self._all_modes_seen and _reached(self._stuck_s, self.rules.mode_dwell_s):
+            self._in_mode_s = 0.0
+            return self._press_cycle(t)
+        return False
+
+    def _press_cycle(self, t: float) -> bool:
+        self.mode_switches += 1
+        self.events.append((t, "switched the end-effector mode"))
+        return True
+

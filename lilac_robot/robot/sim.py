@@ -1,0 +1,197 @@
+"""`SimRobot`: the `Robot` protocol on the in-process MuJoCo scene, twists -> joints by mink IK.
+
+One `command(twist_base, gripper)` advances one control period T = 1 / control_rate_hz of physics
+(T / 0.002 s substeps; the rate must divide 500 Hz, e.g. 10, 20, 25, 50 or 100 Hz).
+
+Differential IK (`TwistIK`). The arm follows a commanded configuration q_ref. Each period the
+TCP target is the pose at q_ref advanced by the held twist (v, w) in the base frame:
+
+    p* = p(q_ref) + v T,        R* = exp([w] T) R(q_ref)
+
+and mink solves the QP  min_qdot  |J qdot T - e(p*, R*)|^2 + c_post |qdot T - (q_home - q_ref)|^2
++ damping, subject to joint position limits (reached with gain 0.95) and the FR3's published
+joint velocity limits (`JOINT_SPEED_LIMITS_RAD_S`); the small posture term (c_post) uses the
+redundant DoF to stay near the home pose. Within the period q_ref moves linearly at qdot
+(reference updated every `REFERENCE_SUBSTEPS` substeps) and the joint servos track it with
+velocity feed-forward (see `world/scene.py`). If contact holds the arm back by more than
+`RESYNC_ERROR_RAD` on any joint, q_ref restarts from the measured configuration, so a blocked
+arm never winds up.
+
+Units: m, rad, s; twists (vx, vy, vz, wx, wy, wz) in m/s and rad/s, base frame.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import mink
+import numpy as np
+
+from lilac_robot.errors import UserInputError
+from lilac_robot.intents import TASK_IDS
+from lilac_robot.robot.base import ARM_DOF, TWIST_DIM, Observation
+from lilac_robot.world.objects import TRACKED_OBJECTS
+from lilac_robot.world.scene import ARM_JOINTS, HOME_JOINT_POSITIONS, PHYSICS_DT_S, TCP_SITE, World, build_arm_model
+
+JOINT_SPEED_LIMITS_RAD_S: Final[np.ndarray] = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
+"""FR3 maximum joint velocities (Franka's datasheet), rad/s."""
+MAX_CONTROL_RATE_HZ: Final[float] = 100.0
+REFERENCE_SUBSTEPS: Final[int] = 5  # the servo reference is refreshed at 100 Hz
+RESYNC_ERROR_RAD: Final[float] = 0.05
+POSTURE_COST: Final[float] = 1e-3
+IK_DAMPING: Final[float] = 1e-4
+
+
+def substeps_per_period(control_rate_hz: float) -> int:
+    """Physics substeps in one control period; raises `UserInputError` unless the rate divides 500 Hz."""
+    physics_rate = 1.0 / PHYSICS_DT_S
+    if not (0 < control_rate_hz <= MAX_CONTROL_RATE_HZ):
+        raise UserInputError(f"control rate must be in (0, {MAX_CONTROL_RATE_HZ:g}] Hz, got {control_rate_hz:g}")
+    n = round(physics_rate / control_rate_hz)
+    if abs(n * control_rate_hz - physics_rate) > 1e-6:
+        raise UserInputError(f"control rate {control_rate_hz:g} Hz does not divide the {physics_rate:g} Hz physics rate; use e.g. 10, 20, 25, 50 or 100")
+    return n
+
+
+def validate_twist(twist_base: np.ndarray) -> np.ndarray:
+    """The twist as a finite float array of shape (6,), or `UserInputError`."""
+    twist = np.asarray(twist_base, dtype=float)
+    if twist.shape != (TWIST_DIM,):
+        raise UserInputError(f"a twist must have shape (6,) = (vx, vy, vz, wx, wy, wz), got shape {twist.shape}")
+    if not np.all(np.isfinite(twist)):
+        raise UserInputError("a twist must be finite; got NaN or infinity")
+    return twist
+
+
+class TwistIK:
+    """mink differential IK on the FR3 arm model: one twist over one period -> joint velocities."""
+
+    def __init__(self, period_s: float):
+        self.period_s = period_s
+        model = build_arm_model()
+        self.configuration = mink.Configuration(model)
+        self._q = model.qpos0.copy()
+        self.frame_task = mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=1.0, gain=1.0)
+        self.posture_task = mink.PostureTask(model, cost=POSTURE_COST)
+        posture = model.qpos0.copy()
+        posture[:ARM_DOF] = HOME_JOINT_POSITIONS
+        self.posture_task.set_target(posture)
+        speed_limits = {name: limit for name, limit in zip(ARM_JOINTS, JOINT_SPEED_LIMITS_RAD_S)}
+        speed_limits.update({"finger_joint1": 1e-6, "finger_joint2": 1e-6})
+        self.limits = [mink.ConfigurationLimit(model, gain=0.95), mink.VelocityLimit(model, speed_limits)]
+
+    def joint_velocities(self, q_ref: np.ndarray, twist_base: np.ndarray) -> np.ndarray:
+        """(7,) joint rates (rad/s) that carry the TCP along `twist_base` for one period from q_ref."""
+        if not np.any(twist_base):
+            return np.zeros(ARM_DOF)
+        self._q[:ARM_DOF] = q_ref
+        self.configuration.update(self._q)
+        current = self.configuration.get_transform_frame_to_world(TCP_SITE, "site")
+        rotation = mink.SO3.exp(twist_base[3:] * self.period_s) @ current.rotation()
+        translation = current.translation() + twist_base[:3] * self.period_s
+        self.frame_task.set_target(mink.SE3.from_rotation_and_translation(rotation, translation))
+        velocity = mink.solve_ik(
+            self.configuration,
+            [self.frame_task, self.posture_task],
+            self.period_s,
+            solver="daqp",
+            damping=IK_DAMPING,
+            limits=self.limits,
+        )
+        return np.asarray(velocity[:ARM_DOF])
+
+
+class SimRobot:
+    """`Robot` backend on a `World`; `realtime = False` (each command advances simulated time).
+
+    Args:
+        world: the scene to drive (a fresh `World()` if None).
+        control_rate_hz: commands per simulated second; must divide 500 Hz, at most 100 Hz.
+        task: optional task id; its `Task` is reset with the robot and evaluated after every
+            command (`task_status`).
+    """
+
+    realtime = False
+
+    def __init__(self, world: World | None = None, control_rate_hz: float = 10.0, task: str | None = None):
+        if task is not None and task not in TASK_IDS:
+            raise UserInputError(f"unknown task id {task!r}; choose one of: {', '.join(TASK_IDS)}")
+        self.control_rate_hz = float(control_rate_hz)
+        self.substeps = substeps_per_period(self.control_rate_hz)
+        self.world = world if world is not None else World()
+        self.ik = TwistIK(self.substeps * PHYSICS_DT_S)
+        self.task_id = task
+        self._task = None
+        self._q_ref = self.world.arm_joint_positions()
+        self._gripper = 0.0
+        self._init_task()
+
+    def _init_task(self) -> None:
+        if self.task_id is None:
+            return
+        from lilac_robot.world.tasks import make_task
+
+        self._task = make_task(self.task_id)
+        self._task.reset(self.world)
+
+    @property
+    def task(self):
+        """The `Task` evaluated after each command, or None."""
+        return self._task
+
+    @property
+    def task_status(self):
+        """The latest `TaskStatus` of `task`, or None without a task."""
+        return None if self._task is None else self._task.status
+
+    def reset(self, seed: int | None = None) -> Observation:
+        """Home pose, gripper open, scene laid out by `seed` (the current layout's seed if None)."""
+        if seed is not None and seed < 0:
+            raise UserInputError(f"seed must be a non-negative integer, got {seed}")
+        layout = self.world.layout
+        self.world.reset(layout.seed if seed is None else seed, layout.condition)
+        self._q_ref = self.world.arm_joint_positions()
+        self._gripper = 0.0
+        if self._task is not None:
+            self._task.reset(self.world)
+        return self.observe()
+
+    def observe(self) -> Observation:
+        world = self.world
+        position, quat = world.tcp_pose()
+        poses = {name: world.object_pose(name) for name in TRACKED_OBJECTS}
+        return Observation(
+            time_s=world.time_s,
+            joint_positions=world.arm_joint_positions(),
+            joint_velocities=world.arm_joint_velocities(),
+            ee_position_base=position,
+            ee_quat_base=quat,
+            gripper_width=world.gripper_width(),
+            object_positions_base={name: pose[0] for name, pose in poses.items()},
+            object_quats_base={name: pose[1] for name, pose in poses.items()},
+        )
+
+    def command(self, twist_base: np.ndarray, gripper: float) -> None:
+        """Hold `twist_base` for one control period with the gripper open (0) or closed (1)."""
+        twist = validate_twist(twist_base)
+        if not np.isfinite(gripper) or not 0.0 <= gripper <= 1.0:
+            raise UserInputError(f"gripper must be a number in [0, 1] (0 open, 1 closed), got {gripper!r}")
+        world = self.world
+        if np.max(np.abs(world.arm_joint_positions() - self._q_ref)) > RESYNC_ERROR_RAD:
+            self._q_ref = world.arm_joint_positions()
+        q_dot = self.ik.joint_velocities(self._q_ref, twist)
+        self._gripper = float(gripper)
+        world.set_gripper(self._gripper)
+        done = 0
+        while done < self.substeps:
+            chunk = min(REFERENCE_SUBSTEPS, self.substeps - done)
+            self._q_ref = self._q_ref + q_dot * chunk * PHYSICS_DT_S
+            world.set_arm_reference(self._q_ref, q_dot)
+            world.step(chunk)
+            done += chunk
+        if self._task is not None:
+            self._task.evaluate(world)
+
+    def close(self) -> None:
+        """Nothing to release in simulation; the arm holds its reference. Safe to call twice."""
+        self._q_ref = self.world.arm_joint_positions()

@@ -1,0 +1,123 @@
+"""Grasp assist: a weld that holds an object the two fingers are already squeezing.
+
+Friction alone holds light objects in the simulated hand, but contact-rich grasps (a thin bowl rim,
+a handle bar) can slip at a 2 ms time step where the real gripper holds firmly. The assist adds a
+weld equality constraint between the hand and one object, and obeys two rules:
+
+* it engages only while the gripper is commanded closed AND both fingers (any collision geom of the
+  left finger and of the right finger) are in contact with that object's geoms; the relative pose
+  at that instant becomes the weld's pose, so engaging never moves anything;
+* it releases as soon as the gripper is commanded open.
+
+The marbles are never welded. Its state (which object, relative pose) is part of `World.get_state`.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+import mujoco
+import numpy as np
+
+NO_OBJECT: Final[int] = -1
+STATE_SIZE: Final[int] = 1 + 7  # object index, relative pose (pos 3, quat 4)
+
+
+class GraspAssist:
+    """Weld bookkeeping for a compiled scene with one inactive hand weld per graspable object."""
+
+    def __init__(self, model: mujoco.MjModel, object_names: tuple[str, ...], hand_body: str = "hand"):
+        self.model = model
+        self.object_names = object_names
+        self.hand_body_id = model.body(hand_body).id
+        self.object_body_ids = np.array([model.body(n).id for n in object_names])
+        self.weld_ids = np.array([model.equality(weld_name(n)).id for n in object_names])
+        self._left_finger = model.body("left_finger").id
+        self._right_finger = model.body("right_finger").id
+        self.held_index: int = NO_OBJECT
+
+    @property
+    def held_object(self) -> str | None:
+        """Name of the welded object, or None."""
+        return None if self.held_index == NO_OBJECT else self.object_names[self.held_index]
+
+    def touching_both_fingers(self, data: mujoco.MjData) -> int:
+        """Index of an object in contact with both fingers, or NO_OBJECT."""
+        if data.ncon == 0:
+            return NO_OBJECT
+        body_of_geom = self.model.geom_bodyid
+        b1 = body_of_geom[data.contact.geom1]
+        b2 = body_of_geom[data.contact.geom2]
+        for index, body in enumerate(self.object_body_ids):
+            left = np.any(((b1 == body) & (b2 == self._left_finger)) | ((b2 == body) & (b1 == self._left_finger)))
+            if left and np.any(((b1 == body) & (b2 == self._right_finger)) | ((b2 == body) & (b1 == self._right_finger))):
+                return index
+        return NO_OBJECT
+
+    def update(self, data: mujoco.MjData, gripper_closed: bool) -> None:
+        """Apply the engage / release rules for the current contacts and gripper command."""
+        if not gripper_closed:
+            if self.held_index != NO_OBJECT:
+                self.release(data)
+            return
+        if self.held_index == NO_OBJECT:
+            index = self.touching_both_fingers(data)
+            if index != NO_OBJECT:
+                self._engage(data, index, self._relative_pose(data, index))
+
+    def release(self, data: mujoco.MjData) -> None:
+        if self.held_index != NO_OBJECT:
+            data.eq_active[self.weld_ids[self.held_index]] = 0
+        self.held_index = NO_OBJECT
+
+    def _relative_pose(self, data: mujoco.MjData, index: int) -> np.ndarray:
+        """Pose of the object in the hand frame: (R_h^T (p_o - p_h), q_h^-1 q_o)."""
+        hand_pos, hand_quat = data.xpos[self.hand_body_id], data.xquat[self.hand_body_id]
+        body = self.object_body_ids[index]
+        rel_pos = data.xmat[self.hand_body_id].reshape(3, 3).T @ (data.xpos[body] - hand_pos)
+        hand_inv = np.zeros(4)
+        mujoco.mju_negQuat(hand_inv, hand_quat)
+        rel_quat = np.zeros(4)
+        mujoco.mju_mulQuat(rel_quat, hand_inv, data.xquat[body])
+        return np.concatenate([rel_pos, rel_quat])
+
+    def _engage(self, data: mujoco.MjData, index: int, relative_pose: np.ndarray) -> None:
+        weld = self.weld_ids[index]
+        # eq_data of a weld: anchor (3), relative pose of body2 in body1 (pos 3, quat 4), torquescale.
+        self.model.eq_data[weld, 0:3] = 0.0
+        self.model.eq_data[weld, 3:10] = relative_pose
+        data.eq_active[weld] = 1
+        self.held_index = index
+
+    def get_state(self, data: mujoco.MjData) -> np.ndarray:
+        if self.held_index == NO_OBJECT:
+            return np.concatenate([[NO_OBJECT], np.zeros(7)])
+        return np.concatenate([[self.held_index], self.model.eq_data[self.weld_ids[self.held_index], 3:10]])
+
+    def set_state(self, data: mujoco.MjData, state: np.ndarray) -> None:
+        """Restore from `get_state` output; eq_active itself is restored with the physics state."""
+        index = int(round(state[0]))
+        self.held_index = NO_OBJECT
+        if index != NO_OBJECT:
+            weld = self.weld_ids[index]
+            self.model.eq_data[weld, 0:3] = 0.0
+            self.model.eq_data[weld, 3:10] = state[1:8]
+            self.held_index = index
+
+
+def weld_name(object_name: str) -> str:
+    """Name of the hand-object weld equality for `object_name`."""
+    return f"grasp_{object_name}"
+
+
+def add_grasp_welds(spec: mujoco.MjSpec, object_names: tuple[str, ...], hand_body: str = "hand") -> None:
+    """Add one inactive weld (hand -> object) per name to `spec`."""
+    for name in object_names:
+        eq = spec.add_equality()
+        eq.name = weld_name(name)
+        eq.type = mujoco.mjtEq.mjEQ_WELD
+        eq.objtype = mujoco.mjtObj.mjOBJ_BODY
+        eq.name1 = hand_body
+        eq.name2 = name
+        eq.active = False
+        eq.solref = [0.01, 1.0]

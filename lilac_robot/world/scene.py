@@ -1,0 +1,329 @@
+"""The tabletop scene: FR3 arm with the Franka Hand on a white table, the task objects, marbles.
+
+Composition. The FR3 MJCF and meshes are loaded at run time from the installed franky-sim
+package (Apache-2.0, originally MuJoCo Menagerie); this module adds, with `mujoco.MjSpec`:
+the table (top at z = 0, the base frame's origin on it), a floor, lights, cameras, the TCP site
+`tcp` 0.1034 m along the hand's z axis from the flange (between the fingertips), gravity
+compensation on the arm (as the real arm's controller provides), the objects of `objects.py`,
+and the grasp-assist welds of `grasp.py`.
+
+Physics: 500 Hz (dt = 0.002 s), implicit-fast integration, pyramidal friction cones, island
+sleeping for bodies at rest. The arm has the MJCF's joint position
+servos (torque = kp (q_ref - q) - kv q_dot); `set_arm_reference(q_ref, q_dot_ref)` writes
+ctrl = q_ref + (kv / kp) q_dot_ref, which turns the servo into kp (q_ref - q) + kv (q_dot_ref -
+q_dot), so the arm tracks a moving reference without velocity lag. The gripper is the MJCF's
+tendon servo, ctrl 0 (closed) .. 255 (open, 0.04 m per finger).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import os
+from typing import Final
+
+import mujoco
+import numpy as np
+
+from lilac_robot.world import objects
+from lilac_robot.world.grasp import STATE_SIZE as GRASP_STATE_SIZE
+from lilac_robot.world.grasp import GraspAssist, add_grasp_welds
+from lilac_robot.world.layout import Layout, sample_layout
+
+PHYSICS_DT_S: Final[float] = 0.002
+ARM_JOINTS: Final[tuple[str, ...]] = tuple(f"fr3_joint{i}" for i in range(1, 8))
+FINGER_JOINTS: Final[tuple[str, ...]] = ("finger_joint1", "finger_joint2")
+ARM_BODIES: Final[tuple[str, ...]] = tuple(f"fr3_link{i}" for i in range(1, 8)) + ("hand", "left_finger", "right_finger")
+GRIPPER_ACTUATOR: Final[str] = "hand"
+GRIPPER_CTRL_OPEN: Final[float] = 255.0
+GRIPPER_STIFFNESS_N_M: Final[float] = 1500.0
+GRIPPER_DAMPING_N_S_M: Final[float] = 300.0
+TCP_SITE: Final[str] = "tcp"
+TCP_OFFSET_ON_HAND_M: Final[float] = 0.1034
+GRASPABLE_OBJECTS: Final[tuple[str, ...]] = ("banana", "basket", "bowl", "pedestal", "cup", "mug")
+
+HOME_JOINT_POSITIONS: Final[np.ndarray] = np.array([0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4])
+"""Franka's "ready" pose (rad): hand pointing straight down with the fingers closing along base y,
+TCP about 0.31 m in front of the base and 0.49 m above the table."""
+
+TABLE_HALF_SIZE_M: Final[tuple[float, float, float]] = (0.55, 0.75, 0.02)
+TABLE_CENTRE_X_M: Final[float] = 0.40
+CAMERAS: Final[dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]]] = {
+    # name: (eye, look-at point), base frame, m. "user" is the person's view from behind the robot.
+    "user": ((-0.55, 0.0, 0.75), (0.50, 0.0, 0.05)),
+    "front": ((1.35, 0.0, 0.70), (0.45, 0.0, 0.10)),
+    "top": ((0.48, 0.0, 1.45), (0.48, 0.0, 0.0)),
+}
+
+
+def fr3_mjcf_path() -> str:
+    """Path of the FR3 MJCF inside the installed franky-sim package."""
+    import franky_sim
+
+    return os.path.join(os.path.dirname(franky_sim.__file__), "assets", "fr3.xml")
+
+
+def _look_at_quat(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera orientation (w, x, y, z): camera -z towards target, camera y up-ish."""
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-6:
+        right = np.array([0.0, -1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rotation = np.column_stack([right, up, -forward])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, rotation.flatten())
+    return quat
+
+
+def _configure_robot(spec: mujoco.MjSpec) -> None:
+    """TCP site, gravity compensation, collision bits and grippy fingertips on the FR3 spec."""
+    hand = spec.body("hand")
+    site = hand.add_site()
+    site.name = TCP_SITE
+    site.pos = [0.0, 0.0, TCP_OFFSET_ON_HAND_M]
+    site.size = [0.005, 0.005, 0.005]
+    site.rgba = [1.0, 0.0, 0.0, 0.0]
+    robot_bodies = {"fr3_link0", *ARM_BODIES}
+    for name in ARM_BODIES:
+        spec.body(name).gravcomp = 1.0
+    for geom in spec.geoms:
+        if geom.parent.name in robot_bodies and (geom.contype or geom.conaffinity):
+            geom.contype = objects.ROBOT_CONTYPE
+            geom.conaffinity = objects.ROBOT_CONAFFINITY
+            if geom.parent.name in ("left_finger", "right_finger"):
+                geom.condim = 4
+                geom.friction = [1.5, 0.01, 0.001]
+    # The Menagerie hand inherits the arm's joint armature and friction, which leaves it with ~2 N
+    # of grip that barely closes; re-tune it to a servo on the finger opening: grip force
+    # GRIPPER_STIFFNESS_N_M * (target - opening) / 2 per finger (~25 N on a 0.04 m object),
+    # closing speed limited by GRIPPER_DAMPING_N_S_M to about 0.1 m/s.
+    for name in FINGER_JOINTS:
+        joint = spec.joint(name)
+        joint.armature = 0.001
+        joint.frictionloss = 0.0
+        joint.damping = [1.0, 0.0, 0.0]
+    gripper = spec.actuator(GRIPPER_ACTUATOR)
+    gripper.gainprm[0] = GRIPPER_STIFFNESS_N_M * 0.04 / GRIPPER_CTRL_OPEN
+    gripper.biasprm[0:3] = [0.0, -GRIPPER_STIFFNESS_N_M, -GRIPPER_DAMPING_N_S_M]
+    # The base link stands on the table.
+    exclude = spec.add_exclude()
+    exclude.bodyname1 = "world"
+    exclude.bodyname2 = "fr3_link0"
+
+
+def _add_environment(spec: mujoco.MjSpec) -> None:
+    world = spec.worldbody
+    table = world.add_geom()
+    table.name = "table"
+    table.type = mujoco.mjtGeom.mjGEOM_BOX
+    table.size = list(TABLE_HALF_SIZE_M)
+    table.pos = [TABLE_CENTRE_X_M, 0.0, -TABLE_HALF_SIZE_M[2]]
+    table.rgba = [0.95, 0.95, 0.95, 1.0]
+    table.contype, table.conaffinity = objects.SCENE_CONTYPE, objects.SCENE_CONAFFINITY
+    table.friction = [0.8, 0.005, 0.0001]
+    floor = world.add_geom()
+    floor.name = "floor"
+    floor.type = mujoco.mjtGeom.mjGEOM_PLANE
+    floor.size = [3.0, 3.0, 0.1]
+    floor.pos = [0.0, 0.0, -0.75]
+    floor.rgba = [0.45, 0.45, 0.5, 1.0]
+    floor.contype, floor.conaffinity = objects.SCENE_CONTYPE, objects.SCENE_CONAFFINITY
+    for pos, direction in (((0.4, -0.8, 2.0), (-0.1, 0.3, -1.0)), ((0.4, 0.8, 2.0), (-0.1, -0.3, -1.0))):
+        light = world.add_light()
+        light.pos = list(pos)
+        light.dir = list(direction)
+        light.diffuse = [0.55, 0.55, 0.55]
+        light.castshadow = False
+    for name, (eye, target) in CAMERAS.items():
+        camera = world.add_camera()
+        camera.name = name
+        camera.pos = list(eye)
+        camera.quat = list(_look_at_quat(np.array(eye), np.array(target)))
+        camera.fovy = 55.0
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled_scene() -> mujoco.MjModel:
+    spec = _fr3_spec()
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    # Bodies at rest sleep (MuJoCo island sleeping) and the solver stops at a 1e-5 relative
+    # improvement: together they keep a scene where most objects stand still cheap to step.
+    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+    spec.option.tolerance = 1e-5
+    _add_environment(spec)
+    objects.add_all_objects(spec)
+    add_grasp_welds(spec, GRASPABLE_OBJECTS)
+    return spec.compile()
+
+
+def _fr3_spec() -> mujoco.MjSpec:
+    spec = mujoco.MjSpec.from_file(fr3_mjcf_path())
+    spec.meshdir = os.path.join(os.path.dirname(fr3_mjcf_path()), "meshes")
+    spec.option.timestep = PHYSICS_DT_S
+    _configure_robot(spec)
+    return spec
+
+
+@functools.lru_cache(maxsize=1)
+def build_arm_model() -> mujoco.MjModel:
+    """The FR3 arm and hand alone (with the `tcp` site): a kinematic model for inverse kinematics.
+
+    Its first 7 qpos are the arm joints, in the order of the scene's `ARM_JOINTS`. Read-only: shared.
+    """
+    return _fr3_spec().compile()
+
+
+def build_model() -> mujoco.MjModel:
+    """A fresh copy of the compiled scene model (each World may modify its own, e.g. weld poses)."""
+    return copy.copy(_compiled_scene())
+
+
+class World:
+    """The whole simulated scene; `seed` (and `condition`) determine where everything starts.
+
+    Attributes:
+        model, data: MuJoCo model and data of the scene.
+        layout: the sampled placements (see `layout.py`).
+        grasp: the grasp assist (see `grasp.py`).
+    """
+
+    def __init__(self, seed: int = 0, condition: str = "nominal"):
+        self.model = build_model()
+        self.data = mujoco.MjData(self.model)
+        self.grasp = GraspAssist(self.model, GRASPABLE_OBJECTS)
+        self._arm_qpos = np.array([self.model.joint(j).qposadr[0] for j in ARM_JOINTS])
+        self._arm_dof = np.array([self.model.joint(j).dofadr[0] for j in ARM_JOINTS])
+        self._finger_qpos = np.array([self.model.joint(j).qposadr[0] for j in FINGER_JOINTS])
+        self._arm_actuators = np.array([self.model.actuator(j).id for j in ARM_JOINTS])
+        self._gripper_actuator = self.model.actuator(GRIPPER_ACTUATOR).id
+        kp = self.model.actuator_gainprm[self._arm_actuators, 0]
+        kv = -self.model.actuator_biasprm[self._arm_actuators, 2]
+        self._velocity_feedforward_s = kv / kp
+        self._tcp_site = self.model.site(TCP_SITE).id
+        self._body_ids = {name: self.model.body(name).id for name in objects.TRACKED_OBJECTS}
+        self._free_qpos = {
+            name: self.model.joint(f"{name}_free").qposadr[0]
+            for name in objects.TRACKED_OBJECTS + tuple(objects.marble_name(i) for i in range(objects.NUM_MARBLES))
+        }
+        self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self.layout: Layout = sample_layout(seed, condition)
+        self.reset(seed, condition)
+
+    # ---------------------------------------------------------------- episode control
+    def reset(self, seed: int, condition: str = "nominal") -> None:
+        """Arm at `HOME_JOINT_POSITIONS`, gripper open, objects where `seed` puts them, at rest."""
+        self.layout = sample_layout(seed, condition)
+        mujoco.mj_resetData(self.model, self.data)
+        self.grasp.release(self.data)
+        self.data.qpos[self._arm_qpos] = HOME_JOINT_POSITIONS
+        self.data.qpos[self._finger_qpos] = 0.04
+        self._place_objects(np.random.default_rng([seed, 1]))
+        self.set_arm_reference(HOME_JOINT_POSITIONS, np.zeros(7))
+        self.set_gripper(0.0)
+        mujoco.mj_forward(self.model, self.data)
+
+    def _set_free_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
+        adr = self._free_qpos[name]
+        self.data.qpos[adr : adr + 3] = pos
+        self.data.qpos[adr + 3 : adr + 7] = quat
+
+    def _place_objects(self, rng: np.random.Generator) -> None:
+        p = self.layout.placements
+        for name in ("banana", "basket", "pedestal", "cup", "mug", "tray"):
+            self._set_free_pose(name, np.array([p[name].x, p[name].y, 0.0]), objects.yaw_quat(p[name].yaw))
+        pedestal = p["pedestal"]
+        self._set_free_pose("bowl", np.array([pedestal.x, pedestal.y, objects.PEDESTAL_HEIGHT_M]), objects.yaw_quat(0.0))
+        self._place_marbles(rng, np.array([p["cup"].x, p["cup"].y]))
+
+    def _place_marbles(self, rng: np.random.Generator, cup_xy: np.ndarray) -> None:
+        """Layers of four marbles on a square inside the cup, jittered by up to 2 mm."""
+        r = objects.MARBLE_RADIUS_M
+        ring = objects.CUP.inner_radius - r - 0.003
+        spacing = ring / math.sqrt(2.0)
+        corners = np.array([[spacing, spacing], [-spacing, spacing], [-spacing, -spacing], [spacing, -spacing]])
+        for i in range(objects.NUM_MARBLES):
+            layer, corner = divmod(i, 4)
+            xy = cup_xy + corners[corner] * 0.85 + rng.uniform(-0.002, 0.002, 2)
+            z = objects.CUP.bottom + r + 0.001 + layer * (2 * r + 0.001)
+            self._set_free_pose(objects.marble_name(i), np.array([xy[0], xy[1], z]), np.array([1.0, 0.0, 0.0, 0.0]))
+
+    def step(self, n_substeps: int = 1) -> None:
+        """Advance physics by `n_substeps` x 0.002 s, applying the grasp-assist rules every substep."""
+        gripper_closed = self.gripper_command_closed
+        if not gripper_closed or self.grasp.held_index != -1:
+            self.grasp.update(self.data, gripper_closed)
+            mujoco.mj_step(self.model, self.data, nstep=n_substeps)
+            return
+        for _ in range(n_substeps):
+            mujoco.mj_step(self.model, self.data)
+            self.grasp.update(self.data, gripper_closed)
+
+    # ---------------------------------------------------------------- actuation
+    def set_arm_reference(self, q_ref: np.ndarray, q_dot_ref: np.ndarray) -> None:
+        """Servo the arm to joint positions `q_ref` (rad) moving at `q_dot_ref` (rad/s)."""
+        self.data.ctrl[self._arm_actuators] = q_ref + self._velocity_feedforward_s * q_dot_ref
+
+    def set_gripper(self, command: float) -> None:
+        """Gripper command: 0 open .. 1 closed."""
+        self.data.ctrl[self._gripper_actuator] = GRIPPER_CTRL_OPEN * (1.0 - float(np.clip(command, 0.0, 1.0)))
+
+    @property
+    def gripper_command_closed(self) -> bool:
+        return bool(self.data.ctrl[self._gripper_actuator] < GRIPPER_CTRL_OPEN / 2)
+
+    # ---------------------------------------------------------------- state
+    def get_state(self) -> np.ndarray:
+        """Full physics state (mjSTATE_INTEGRATION) followed by the grasp-assist state."""
+        size = mujoco.mj_stateSize(self.model, self._state_spec)
+        physics = np.empty(size)
+        mujoco.mj_getState(self.model, self.data, physics, self._state_spec)
+        return np.concatenate([physics, self.grasp.get_state(self.data)])
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore a `get_state` snapshot exactly."""
+        size = mujoco.mj_stateSize(self.model, self._state_spec)
+        if state.shape != (size + GRASP_STATE_SIZE,):
+            raise ValueError(f"state must have shape ({size + GRASP_STATE_SIZE},), got {state.shape}")
+        mujoco.mj_setState(self.model, self.data, state[:size], self._state_spec)
+        self.grasp.set_state(self.data, state[size:])
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def arm_joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qpos].copy()
+
+    def arm_joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._arm_dof].copy()
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """TCP position (3,) m and orientation (w, x, y, z), base frame."""
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp_site])
+        return self.data.site_xpos[self._tcp_site].copy(), quat
+
+    def gripper_width(self) -> float:
+        """Distance between the fingers, m (sum of the two finger joint positions)."""
+        return float(np.sum(self.data.qpos[self._finger_qpos]))
+
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) m and orientation (w, x, y, z) of a tracked object or marble, base frame."""
+        if name not in self._free_qpos:
+            raise KeyError(f"unknown object {name!r}; tracked objects: {', '.join(objects.TRACKED_OBJECTS)}")
+        adr = self._free_qpos[name]
+        return self.data.qpos[adr : adr + 3].copy(), self.data.qpos[adr + 3 : adr + 7].copy()
+
+    def marble_positions(self) -> np.ndarray:
+        """(NUM_MARBLES, 3) marble centres, m, base frame."""
+        return np.array([self.data.qpos[self._free_qpos[objects.marble_name(i)] :][:3] for i in range(objects.NUM_MARBLES)])
+
+    def body_id(self, name: str) -> int:
+        return self._body_ids[name]

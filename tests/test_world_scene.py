@@ -1,0 +1,85 @@
+"""The scene: composition, seeded layouts, state snapshots, grasp assist rules (real MuJoCo)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lilac_robot.robot import kinematics
+from lilac_robot.world import objects
+from lilac_robot.world.layout import NOMINAL_RANGES, SHIFT_RANGE_M, sample_layout
+from lilac_robot.world.scene import HOME_JOINT_POSITIONS, World
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    return World(seed=0)
+
+
+def test_home_tcp_matches_published_kinematics_to_1mm(world: World) -> None:
+    world.reset(0)
+    position, quat = world.tcp_pose()
+    expected_position, expected_quat = kinematics.tcp_pose(HOME_JOINT_POSITIONS)
+    assert np.linalg.norm(position - expected_position) < 1e-3
+    assert abs(abs(float(np.dot(quat, expected_quat))) - 1.0) < 1e-6
+
+
+def test_every_tracked_object_rests_on_its_support_after_settling(world: World) -> None:
+    world.reset(5)
+    start = {name: world.object_pose(name)[0] for name in objects.TRACKED_OBJECTS}
+    world.step(500)
+    for name in objects.TRACKED_OBJECTS:
+        moved = np.linalg.norm(world.object_pose(name)[0] - start[name])
+        assert moved < 0.005, f"{name} moved {moved:.4f} m while settling"
+    bowl_z = world.object_pose("bowl")[0][2]
+    assert bowl_z == pytest.approx(objects.PEDESTAL_HEIGHT_M, abs=0.003)
+    cup = world.object_pose("cup")[0]
+    marbles = world.marble_positions()
+    assert np.all(np.linalg.norm(marbles[:, :2] - cup[:2], axis=1) < objects.CUP.inner_radius)
+    assert np.all(marbles[:, 2] < objects.CUP.height)
+
+
+def test_seed_determines_the_layout_and_seeds_differ() -> None:
+    assert sample_layout(7) == sample_layout(7)
+    assert sample_layout(7) != sample_layout(8)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_nominal_layouts_stay_in_documented_ranges(seed: int) -> None:
+    layout = sample_layout(seed)
+    for name, placement in layout.placements.items():
+        (x_lo, x_hi), (y_lo, y_hi), (yaw_lo, yaw_hi) = NOMINAL_RANGES[name]
+        assert x_lo <= placement.x <= x_hi and y_lo <= placement.y <= y_hi
+        assert math.radians(yaw_lo) - 1e-9 <= placement.yaw <= math.radians(yaw_hi) + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_shifted_layouts_lie_5_to_10_cm_outside_the_nominal_ranges(seed: int) -> None:
+    layout = sample_layout(seed, "shifted")
+    for name, placement in layout.placements.items():
+        (x_lo, x_hi), (y_lo, y_hi), _ = NOMINAL_RANGES[name]
+        outside = max(x_lo - placement.x, placement.x - x_hi, y_lo - placement.y, placement.y - y_hi)
+        assert SHIFT_RANGE_M[0] - 1e-9 <= outside <= SHIFT_RANGE_M[1] + 1e-9, name
+
+
+def test_state_snapshot_restores_the_trajectory_exactly(world: World) -> None:
+    world.reset(3)
+    world.set_gripper(1.0)
+    world.step(100)
+    snapshot = world.get_state()
+    world.step(200)
+    after = world.get_state()
+    world.set_state(snapshot)
+    world.step(200)
+    np.testing.assert_array_equal(world.get_state(), after)
+
+
+def test_grasp_assist_needs_both_fingers_and_a_closed_command(world: World) -> None:
+    world.reset(0)
+    world.set_gripper(1.0)  # closing on nothing: no weld
+    world.step(300)
+    assert world.grasp.held_object is None
+    assert world.gripper_width() < 0.01
+

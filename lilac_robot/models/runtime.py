@@ -1,0 +1,291 @@
+"""The inference runtime that controllers call once per control step.
+
+`LatentActionRuntime.load(run_dir)` (LILAC, LILA, no-language) offers
+    parse(utterance) -> ParseResult          encoder -> exemplar index -> gate; never raises
+    basis(observation, parse) -> (2, d)      in raw action units per control step, so the action
+                                             for joystick z is basis.T @ z (z = 0 -> exactly 0)
+    decode(observation, parse, z) -> (d,)    = basis(observation, parse).T @ z
+and the attributes kind, action_space, control_rate_hz, object_names. A controller turns an
+ee-delta action into a twist as action * control_rate_hz.
+
+`ImitationRuntime.load(run_dir)` offers parse and act(observation, parse) -> (action (d,), gripper).
+
+Fast path: the network is re-implemented in numpy (`NumpyLatentDecoder`) with the FiLM terms
+gamma(l), beta(l) precomputed once per (exemplar, alpha); with alpha = 0 (or no language) the whole
+basis is state-independent and is computed once per utterance and cached. The torch module stays
+available (`run.model`) as the reference; the two agree to float32 precision (tested).
+Raw-unit basis: B_raw[i, j] = B[i, j] * action_scale[j] (actions are normalised by scale only).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from lilac_robot.language.encoder import DEFAULT_ENCODER, SentenceEncoder, shared_encoder
+from lilac_robot.language.exemplars import ExemplarIndex, Neighbour
+from lilac_robot.language.gates import AlphaGate, TableGate, read_alpha_table
+from lilac_robot.language.prompt_gate import PromptBackend, PromptGate
+from lilac_robot.language.utterance import screen_utterance
+from lilac_robot.errors import UserInputError
+from lilac_robot.models.features import state_vector
+from lilac_robot.models.networks import LATENT_KINDS, UNIT_EPS, ImitationPolicy, LatentActionModel
+from lilac_robot.models.runs import Run, load_run
+from lilac_robot.robot.base import Observation
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ParseResult:
+    """What an utterance was understood as.
+
+    exemplar/intent/similarity describe the nearest training exemplar (None/0 when the utterance
+    could not be encoded at all); `accepted` says whether it is close enough to act on; alpha is
+    the gate's value for an accepted utterance (None when rejected); `closest` the top three
+    `Neighbour(exemplar, intent, similarity)`; `reason` says why a rejected utterance was refused.
+    """
+
+    utterance: str
+    exemplar: str | None
+    intent: str | None
+    similarity: float
+    accepted: bool
+    alpha: float | None
+    gate: str
+    closest: tuple[Neighbour, ...]
+    reason: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-ready dict (closest as [{exemplar, intent, similarity}])."""
+        value = asdict(self)
+        value["closest"] = [n._asdict() for n in self.closest]
+        return value
+
+
+def gate_for_run(run: Run, name: str | None = None, *, table_path: Path | None = None, prompt_backend: PromptBackend | None = None) -> AlphaGate:
+    """The gate `name` (default: the run's) built on the run's learned gate (every fallback ends there)."""
+    name = name or str(run.config.get("gate", "learned"))
+    if name == "learned":
+        return run.learned_gate
+    if name == "table":
+        if table_path is None:
+            raise UserInputError("the table gate needs an alpha table; pass --table FILE.json (utterance -> 0, 0.5 or 1)")
+        return TableGate(read_alpha_table(table_path), run.learned_gate)
+    if name == "prompt":
+        if prompt_backend is None:
+            raise UserInputError("the prompt gate needs a language model; pass --prompt-url and --prompt-model, or --prompt-local FOLDER")
+        return PromptGate(prompt_backend, run.learned_gate)
+    raise UserInputError(f"unknown gate {name!r}; choose learned, prompt or table")
+
+
+class UtteranceParser:
+    """Utterance -> ParseResult through the encoder, the exemplar index and a gate."""
+
+    def __init__(self, index: ExemplarIndex, gate: AlphaGate, encoder: SentenceEncoder) -> None:
+        self.index = index
+        self.gate = gate
+        self.encoder = encoder
+
+    def parse(self, utterance: object) -> ParseResult:
+        """Never raises: anything that cannot be understood comes back rejected with a reason."""
+        text = utterance if isinstance(utterance, str) else repr(utterance)
+        screened = screen_utterance(utterance)
+        if screened.text is None:
+            return ParseResult(text, None, None, 0.0, False, None, self.gate.name, (), screened.reason)
+        try:
+            embedding = self.encoder.encode([screened.text])[0]
+        except Exception as error:  # noqa: BLE001 -- a tokenizer failure on odd input must not stop the robot
+            log.warning("could not encode %r: %s", screened.text[:80], error)
+            return ParseResult(text, None, None, 0.0, False, None, self.gate.name, (), f"the utterance could not be encoded ({type(error).__name__})")
+        closest = tuple(self.index.nearest(embedding, 3))
+        best = closest[0]
+        if not self.index.accepts(best.similarity):
+            reason = f"not understood: the closest known utterance is {best.exemplar!r} (similarity {best.similarity:.2f} < {self.index.threshold:.2f})"
+            return ParseResult(text, best.exemplar, best.intent, best.similarity, False, None, self.gate.name, closest, reason)
+        alpha = float(self.gate.alpha(screened.text, embedding, best.exemplar))
+        gate_name = self.gate.name
+        if isinstance(self.gate, PromptGate) and self.gate.last_fallback_reason is not None:
+            gate_name = f"prompt->{self.gate.fallback.name}"
+        return ParseResult(text, best.exemplar, best.intent, best.similarity, True, alpha, gate_name, closest)
+
+
+def _numpy(tensor: torch.Tensor) -> np.ndarray:
+    return tensor.detach().cpu().numpy().astype(np.float32)
+
+
+class NumpyLatentDecoder:
+    """The latent-action network's basis path in numpy, single sample (see `models.networks`)."""
+
+    def __init__(self, model: LatentActionModel) -> None:
+        context = model.context
+        self.kind = model.config.kind
+        self.latent_dim, self.action_dim = model.config.latent_dim, model.config.action_dim
+        (self.e1_w, self.e1_b), (self.e2_w, self.e2_b) = [(_numpy(l.weight), _numpy(l.bias)) for l in context.state_encoder if isinstance(l, torch.nn.Linear)]
+        (self.b1_w, self.b1_b), (self.b2_w, self.b2_b) = [(_numpy(l.weight), _numpy(l.bias)) for l in model.basis_head if isinstance(l, torch.nn.Linear)]
+        no_context = _numpy(context.no_context)
+        self.no_context_unit = no_context / max(float(np.linalg.norm(no_context)), UNIT_EPS)
+        self._film = context.film
+
+    def film_terms(self, language: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(gamma, beta) for one embedding (L,): computed once per utterance."""
+        if self._film is None:
+            return np.ones_like(self.no_context_unit), np.zeros_like(self.no_context_unit)
+        with torch.no_grad():
+            out = self._film(torch.as_tensor(language, dtype=torch.float32)).numpy()
+        half = out.shape[-1] // 2
+        return (1.0 + out[:half]).astype(np.float32), out[half:].astype(np.float32)
+
+    def effective_alpha(self, alpha: float) -> float:
+        """alpha as the model uses it (fixed to 1 for LILA and no-language)."""
+        return float(alpha) if self.kind == "lilac" else 1.0
+
+    def bases(self, state_normalised: np.ndarray | None, alpha: float, gamma: np.ndarray, beta: np.ndarray) -> np.ndarray:
+        """Orthonormal (n, d) bases, normalised units; `state_normalised` is unused when alpha = 0."""
+        fused = self.no_context_unit
+        if alpha != 0.0:
+            hidden = np.maximum(self.e1_w @ state_normalised.astype(np.float32) + self.e1_b, 0.0)
+            encoded = self.e2_w @ hidden + self.e2_b
+            fused = np.float32(alpha) * (encoded / max(float(np.linalg.norm(encoded)), UNIT_EPS)) + fused
+        fused = gamma * fused + beta
+        raw = (self.b2_w @ np.maximum(self.b1_w @ fused + self.b1_b, 0.0) + self.b2_b).reshape(self.latent_dim, self.action_dim)
+        return gram_schmidt(raw)
+
+
+def gram_schmidt(raw: np.ndarray) -> np.ndarray:
+    """Rows of (n, d) orthonormalised (twice-iterated classical Gram-Schmidt, as `networks.orthonormalize`)."""
+    rows: list[np.ndarray] = []
+    for v in raw:
+        for _ in range(2):
+            for b in rows:
+                v = v - np.dot(v, b) * b
+        rows.append(v / max(float(np.linalg.norm(v)), UNIT_EPS))
+    return np.stack(rows)
+
+
+@dataclass(frozen=True)
+class _Conditioning:
+    alpha: float
+    gamma: np.ndarray
+    beta: np.ndarray
+    fixed_basis_raw: np.ndarray | None  # set when the basis is state-independent
+
+
+class _LanguageRuntime:
+    """Loading, parsing and state features shared by the latent and imitation runtimes."""
+
+    kinds: tuple[str, ...] = ()
+
+    def __init__(self, run: Run, gate: AlphaGate, encoder: SentenceEncoder) -> None:
+        self.run = run
+        self.kind: str = run.kind
+        self.action_space: str = str(run.config["action_space"])
+        self.control_rate_hz: float = float(run.config["control_rate_hz"])
+        self.object_names: tuple[str, ...] = tuple(run.config["object_names"])
+        self.index = run.index
+        self.parser = UtteranceParser(run.index, gate, encoder)
+        self._state_mean = run.normalization.state_mean.astype(np.float32)
+        self._state_inv_std = (1.0 / run.normalization.state_std).astype(np.float32)
+        self.action_scale = run.normalization.action_scale.astype(np.float32)
+
+    @classmethod
+    def load(cls, run_dir: Path, gate: str | None = None, *, table_path: Path | None = None, prompt_backend: PromptBackend | None = None, encoder: SentenceEncoder | None = None):  # noqa: ANN206 -- returns cls
+        """Load a run of one of `cls.kinds`; one sentence if it is another model or damaged."""
+        run = load_run(Path(run_dir), cls.kinds)
+        name = run.config.get("encoder", DEFAULT_ENCODER)
+        encoder = encoder or shared_encoder(None if name == DEFAULT_ENCODER else name)
+        if encoder.dim != run.model_config.language_dim:
+            raise UserInputError(f"the sentence encoder {name} gives {encoder.dim}-D embeddings, the run needs {run.model_config.language_dim}; use the encoder the run was trained with")
+        return cls(run, gate_for_run(run, gate, table_path=table_path, prompt_backend=prompt_backend), encoder)
+
+    @property
+    def gate(self) -> AlphaGate:
+        """The gate in use."""
+        return self.parser.gate
+
+    def parse(self, utterance: str) -> ParseResult:
+        """See `UtteranceParser.parse`; never raises."""
+        return self.parser.parse(utterance)
+
+    def normalised_state(self, observation: Observation) -> np.ndarray:
+        """(D,) float32 (s - mean) / std of an observation."""
+        return (state_vector(observation, self.object_names).astype(np.float32) - self._state_mean) * self._state_inv_std
+
+    def language_of(self, parse: ParseResult | None) -> tuple[np.ndarray, float]:
+        """(exemplar embedding (L,), alpha) of an accepted parse; ValueError otherwise."""
+        if parse is None or not parse.accepted or parse.exemplar is None or parse.alpha is None:
+            raise ValueError("a language-conditioned model needs an accepted ParseResult; parse an instruction first")
+        return self.index.embeddings[self.index.row_of(parse.exemplar)], float(parse.alpha)
+
+
+class LatentActionRuntime(_LanguageRuntime):
+    """LILAC / LILA / no-language at run time (see the module docstring)."""
+
+    kinds = LATENT_KINDS
+
+    def __init__(self, run: Run, gate: AlphaGate, encoder: SentenceEncoder) -> None:
+        super().__init__(run, gate, encoder)
+        assert isinstance(run.model, LatentActionModel)
+        self.model: LatentActionModel = run.model
+        self.decoder = NumpyLatentDecoder(run.model)
+        self._conditioning: dict[tuple[str | None, float], _Conditioning] = {}
+
+    def conditioning(self, parse: ParseResult | None) -> _Conditioning:
+        """The per-utterance terms (cached by (exemplar, alpha))."""
+        if self.kind == "nolang":
+            language, alpha = np.zeros(self.index.embeddings.shape[1], dtype=np.float32), 1.0
+            key: tuple[str | None, float] = (None, 1.0)
+        else:
+            language, alpha = self.language_of(parse)
+            key = (parse.exemplar, alpha)  # type: ignore[union-attr]
+        cached = self._conditioning.get(key)
+        if cached is not None:
+            return cached
+        gamma, beta = self.decoder.film_terms(language)
+        alpha = self.decoder.effective_alpha(alpha)
+        fixed = self.decoder.bases(None, 0.0, gamma, beta) * self.action_scale if alpha == 0.0 else None
+        cached = _Conditioning(alpha, gamma, beta, fixed)
+        self._conditioning[key] = cached
+        return cached
+
+    def basis_normalised_state(self, state_normalised: np.ndarray, parse: ParseResult | None) -> np.ndarray:
+        """(2, d) raw-unit basis from an already normalised state (the decode fast path)."""
+        terms = self.conditioning(parse)
+        if terms.fixed_basis_raw is not None:
+            return terms.fixed_basis_raw
+        return self.decoder.bases(state_normalised, terms.alpha, terms.gamma, terms.beta) * self.action_scale
+
+    def basis(self, observation: Observation, parse: ParseResult | None) -> np.ndarray:
+        """(2, d) basis in raw action units per control step: action = basis.T @ z."""
+        terms = self.conditioning(parse)
+        if terms.fixed_basis_raw is not None:
+            return terms.fixed_basis_raw
+        return self.decoder.bases(self.normalised_state(observation), terms.alpha, terms.gamma, terms.beta) * self.action_scale
+
+    def decode(self, observation: Observation, parse: ParseResult | None, z: np.ndarray) -> np.ndarray:
+        """(d,) action for joystick z in [-1, 1]^2: basis.T @ z."""
+        return np.asarray(z, dtype=np.float32) @ self.basis(observation, parse)
+
+
+class ImitationRuntime(_LanguageRuntime):
+    """Language- and correction-aware imitation at run time."""
+
+    kinds = ("imitation",)
+
+    def __init__(self, run: Run, gate: AlphaGate, encoder: SentenceEncoder) -> None:
+        super().__init__(run, gate, encoder)
+        assert isinstance(run.model, ImitationPolicy)
+        self.model: ImitationPolicy = run.model
+
+    def act(self, observation: Observation, parse: ParseResult) -> tuple[np.ndarray, float]:
+        """(action (d,) raw units per control step, gripper 0 open / 1 closed) for this state."""
+        language, alpha = self.language_of(parse)
+        state = torch.as_tensor(self.normalised_state(observation))[None]
+        with torch.no_grad():
+            action, gripper_logit = self.model(state, torch.as_tensor(language)[None], torch.tensor([alpha]))
+        return action[0].numpy() * self.action_scale, float(gripper_logit[0] > 0)

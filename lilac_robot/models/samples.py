@@ -1,0 +1,108 @@
+"""Episodes -> the arrays a model trains on: per step a state, an action, a gripper command and the
+episode's utterances (each a row of the run's exemplar index).
+
+Every step of an episode is paired, at each epoch, with one of its episode's utterances drawn
+uniformly (the annotators' paraphrases all describe the whole demonstration); the utterance
+supplies the language embedding and, during training, its alpha *label*.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lilac_robot.data.episode import ACTION_DIMS, Episode
+from lilac_robot.errors import UserInputError
+from lilac_robot.models.features import episode_states
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Training arrays: N steps, U distinct utterances, E episodes."""
+
+    states: np.ndarray  # (N, D) raw states
+    actions: np.ndarray  # (N, d) raw actions
+    gripper: np.ndarray  # (N,) 0 open / 1 closed commanded
+    episode_of_step: np.ndarray  # (N,) int, index into `episodes_utterances`
+    episodes_utterances: tuple[np.ndarray, ...]  # per episode: rows into `utterances`
+    utterances: tuple[str, ...]  # (U,) distinct texts
+    intents: tuple[str, ...]  # (U,)
+    alphas: np.ndarray  # (U,) alpha labels
+
+    @property
+    def num_steps(self) -> int:
+        """N."""
+        return int(self.states.shape[0])
+
+    def draw_utterances(self, steps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """For each step index, one utterance row of its episode, drawn uniformly."""
+        episodes = self.episode_of_step[steps]
+        counts = np.array([len(self.episodes_utterances[e]) for e in episodes])
+        picks = (rng.random(len(steps)) * counts).astype(int)
+        return np.array([self.episodes_utterances[e][p] for e, p in zip(episodes, picks)], dtype=int)
+
+
+def check_action_space(episodes: Sequence[Episode], action_space: str, where: str) -> None:
+    """One sentence unless `action_space` is known and `episodes` carry (non-zero, finite) actions in it."""
+    if action_space not in ACTION_DIMS:
+        raise UserInputError(f"unknown action space {action_space!r}; choose one of: {', '.join(ACTION_DIMS)}")
+    declared = {e.metadata.get("action_space") for e in episodes} - {None}
+    if declared and declared != {action_space}:
+        raise UserInputError(f"{where} holds {', '.join(sorted(map(str, declared)))} actions, not {action_space}; pick the matching --action-space or another dataset")
+    total = 0.0
+    for index, episode in enumerate(episodes):
+        actions = np.asarray(episode.actions(action_space), dtype=float)
+        if actions.ndim != 2 or actions.shape[1] != ACTION_DIMS[action_space]:
+            raise UserInputError(f"episode {index} of {where} has {action_space} actions of shape {actions.shape}; expected (T, {ACTION_DIMS[action_space]})")
+        if not np.all(np.isfinite(actions)):
+            raise UserInputError(f"episode {index} of {where} has NaN or infinite {action_space} actions; fix or regenerate the dataset")
+        total += float(np.abs(actions).sum())
+    if total == 0.0:
+        raise UserInputError(f"{where} has no {action_space} motion (every action is zero); pick the other --action-space")
+
+
+def build_samples(episodes: Sequence[Episode], action_space: str, object_names: Sequence[str], need_language: bool, where: str = "the dataset") -> Samples:
+    """Stack `episodes` into `Samples`; episodes without utterances are skipped when language is needed."""
+    check_action_space(episodes, action_space, where)
+    utterance_rows: dict[str, int] = {}
+    intents: list[str] = []
+    alphas: list[float] = []
+    states, actions, gripper, episode_of_step, per_episode = [], [], [], [], []
+    for episode in episodes:
+        if need_language and not episode.utterances:
+            log.warning("skipping a %s episode without utterances", episode.intent)
+            continue
+        rows = []
+        for utterance in episode.utterances:
+            if utterance.text not in utterance_rows:
+                utterance_rows[utterance.text] = len(intents)
+                intents.append(utterance.intent)
+                alphas.append(float(utterance.alpha))
+            elif intents[utterance_rows[utterance.text]] != utterance.intent:
+                log.warning("utterance %r names both %s and %s; keeping %s", utterance.text, intents[utterance_rows[utterance.text]], utterance.intent, intents[utterance_rows[utterance.text]])
+            rows.append(utterance_rows[utterance.text])
+        episode_states_array = episode_states(episode, object_names)
+        if not np.all(np.isfinite(episode_states_array)):
+            raise UserInputError(f"a {episode.intent} episode of {where} has NaN or infinite state values; fix or regenerate the dataset")
+        per_episode.append(np.array(sorted(set(rows)), dtype=int))
+        states.append(episode_states_array)
+        actions.append(np.asarray(episode.actions(action_space), dtype=float))
+        gripper.append(np.asarray(episode.gripper_command, dtype=float).reshape(-1))
+        episode_of_step.append(np.full(episode.num_steps, len(per_episode) - 1))
+    if not states or sum(len(s) for s in states) == 0:
+        raise UserInputError(f"{where} has no steps to train on{' with utterances' if need_language else ''}; generate or import demonstrations first")
+    return Samples(
+        states=np.concatenate(states),
+        actions=np.concatenate(actions),
+        gripper=np.concatenate(gripper),
+        episode_of_step=np.concatenate(episode_of_step),
+        episodes_utterances=tuple(per_episode),
+        utterances=tuple(utterance_rows),
+        intents=tuple(intents),
+        alphas=np.array(alphas, dtype=float),
+    )

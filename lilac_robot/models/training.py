@@ -1,0 +1,322 @@
+"""The training loop behind `lilac train`: one plain loop for every model kind.
+
+Loss on a batch of normalised steps (s, a) with utterance embedding l and alpha label:
+    latent models:  L = mean ||B(s, l, alpha)^T z - a||^2,  z = tanh(Encoder(h', a))
+    imitation:      L = mean ||pi(s, l, alpha) - a'||^2 + BCE(g(s, l, alpha), gripper)
+Imitation uses DART-style noise injection (Laskey et al. 2017), offline: the commanded quantity
+of the state (TCP position for ee-delta, joint positions for joint-delta) is perturbed by
+delta ~ N(0, sigma^2 I) and the label is steered back towards the demonstration,
+a' = a - DART_RETURN_GAIN * delta, so the policy learns to recover from its own drift. (True DART
+re-queries the expert while collecting; the scripted expert can do that at generation time.)
+
+Optimiser AdamW; learning rate schedule cosine (to 0 over the epochs) or step (x0.1 at 50 % and
+75 %). The split is by episode, stratified by intent (an intent with fewer than three episodes
+stays in training). The best validation epoch's weights are the run's weights; they are written
+atomically whenever they improve (at most every `SAVE_INTERVAL_S`) and on Ctrl-C, which then
+still ends training with exit code 130. Seeded: torch, the split, the shuffles and the utterance
+draws all derive from `seed`, so two runs on one machine give bitwise-equal weights.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import torch
+
+from lilac_robot import __version__
+from lilac_robot.data.episode import ACTION_DIMS, Episode
+from lilac_robot.errors import UserInputError
+from lilac_robot.io import atomic_directory, write_json_atomic
+from lilac_robot.language.encoder import DEFAULT_ENCODER, shared_encoder
+from lilac_robot.language.exemplars import DISTRACTORS, ExemplarIndex, choose_threshold
+from lilac_robot.language.gates import GATE_NAMES, LearnedGate
+from lilac_robot.models.features import state_dim
+from lilac_robot.models.networks import MODEL_KINDS, ImitationPolicy, LatentActionModel, ModelConfig, build_model
+from lilac_robot.models.normalization import Normalization
+from lilac_robot.models.quality import HeldOut, imitation_quality, latent_quality
+from lilac_robot.models.runs import METRICS_FILE, save_weights, write_run
+from lilac_robot.models.samples import Samples, build_samples
+
+log = logging.getLogger(__name__)
+
+SCHEDULES: Final[tuple[str, ...]] = ("cosine", "step")
+SAVE_INTERVAL_S: Final[float] = 5.0
+DART_RETURN_GAIN: Final[float] = 0.5
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one training run (stored in config.json under "train")."""
+
+    model: str = "lilac"
+    action_space: str = "ee-delta"
+    epochs: int = 150
+    batch_size: int = 256
+    learning_rate: float = 2e-3
+    weight_decay: float = 1e-4
+    schedule: str = "cosine"
+    hidden_dim: int = 128
+    val_fraction: float = 0.2
+    seed: int = 0
+    dart_sigma: float = 0.005
+    encoder: str = DEFAULT_ENCODER
+    gate: str = "learned"
+    threads: int = 1
+
+    def validate(self) -> None:
+        """One sentence per bad setting."""
+        if self.model not in MODEL_KINDS:
+            raise UserInputError(f"unknown model {self.model!r}; choose one of: {', '.join(MODEL_KINDS)}")
+        if self.action_space not in ACTION_DIMS:
+            raise UserInputError(f"unknown action space {self.action_space!r}; choose one of: {', '.join(ACTION_DIMS)}")
+        if self.schedule not in SCHEDULES:
+            raise UserInputError(f"unknown schedule {self.schedule!r}; choose one of: {', '.join(SCHEDULES)}")
+        if self.gate not in GATE_NAMES:
+            raise UserInputError(f"unknown gate {self.gate!r}; choose one of: {', '.join(GATE_NAMES)}")
+        for name in ("epochs", "batch_size", "hidden_dim", "threads"):
+            if getattr(self, name) < 1:
+                raise UserInputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if not (self.learning_rate > 0 and self.weight_decay >= 0 and self.dart_sigma >= 0):
+            raise UserInputError("--learning-rate must be positive and --weight-decay and --dart-sigma non-negative")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise UserInputError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
+
+
+def split_episodes(episodes: Sequence[Episode], val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """(train, validation) episode indices, stratified by intent (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    train, val = [], []
+    for intent in sorted({e.intent for e in episodes}):
+        members = [i for i, e in enumerate(episodes) if e.intent == intent]
+        rng.shuffle(members)
+        held = 0 if len(members) < 3 or val_fraction == 0 else max(1, round(val_fraction * len(members)))
+        val.extend(members[:held])
+        train.extend(members[held:])
+    return sorted(train), sorted(val)
+
+
+@dataclass(frozen=True)
+class _Tensors:
+    states: torch.Tensor
+    actions: torch.Tensor
+    gripper: torch.Tensor
+
+
+def _tensors(samples: Samples, normalization: Normalization, steps: np.ndarray) -> _Tensors:
+    return _Tensors(
+        torch.as_tensor(normalization.states(samples.states[steps]), dtype=torch.float32),
+        torch.as_tensor(normalization.actions(samples.actions[steps]), dtype=torch.float32),
+        torch.as_tensor(samples.gripper[steps] > 0.5, dtype=torch.float32),
+    )
+
+
+class Trainer:
+    """Fits one model on `Samples`; `run()` returns the metrics written to metrics.json."""
+
+    def __init__(self, config: TrainConfig, samples: Samples, train_steps: np.ndarray, val_steps: np.ndarray, language: np.ndarray, normalization: Normalization) -> None:
+        self.config = config
+        self.samples = samples
+        self.normalization = normalization
+        self.rng = np.random.default_rng(config.seed + 1)
+        # One extra zero row for steps of episodes without utterances (no-language training).
+        self.language = torch.as_tensor(np.vstack([language, np.zeros((1, language.shape[1]))]), dtype=torch.float32)
+        self.alphas = torch.as_tensor(np.append(samples.alphas, 1.0), dtype=torch.float32)
+        self.train_steps, self.val_steps = train_steps, val_steps
+        self.train = _tensors(samples, normalization, train_steps)
+        self.val = _tensors(samples, normalization, val_steps) if len(val_steps) else None
+        self.val_rows = self._draw(val_steps, np.random.default_rng(config.seed + 2)) if len(val_steps) else None
+        torch.manual_seed(config.seed)
+        self.model_config = ModelConfig(config.model, samples.states.shape[1], samples.actions.shape[1], language.shape[1], config.hidden_dim)
+        self.model = build_model(self.model_config)
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+        self.scheduler = self._schedule()
+        # DART: which state columns the action moves, and their raw -> normalised factors.
+        moved = slice(7, 10) if config.action_space == "ee-delta" else slice(0, 7)
+        self.dart_state_columns = moved
+        self.dart_state_inv_std = torch.as_tensor(1.0 / normalization.state_std[moved], dtype=torch.float32)
+        width = moved.stop - moved.start
+        self.dart_action_inv_scale = torch.as_tensor(1.0 / normalization.action_scale[:width], dtype=torch.float32)
+
+    def _draw(self, steps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        rows = np.full(len(steps), len(self.samples.utterances), dtype=int)
+        has_language = np.array([len(self.samples.episodes_utterances[e]) > 0 for e in self.samples.episode_of_step[steps]], dtype=bool)
+        if has_language.any():
+            rows[has_language] = self.samples.draw_utterances(steps[has_language], rng)
+        return rows
+
+    def _schedule(self) -> torch.optim.lr_scheduler.LRScheduler:
+        epochs = self.config.epochs
+        if self.config.schedule == "cosine":
+            return torch.optim.lr_scheduler.LambdaLR(self.optimizer, lambda e: 0.5 * (1.0 + math.cos(math.pi * min(e, epochs) / epochs)))
+        return torch.optim.lr_scheduler.MultiStepLR(self.optimizer, milestones=[epochs // 2, (3 * epochs) // 4], gamma=0.1)
+
+    def loss(self, tensors: _Tensors, index: torch.Tensor | slice, rows: np.ndarray, noise: bool) -> torch.Tensor:
+        """The batch loss of the module docstring (`noise`: apply DART perturbations)."""
+        states, actions = tensors.states[index], tensors.actions[index]
+        row_tensor = torch.as_tensor(rows)
+        language, alpha = self.language[row_tensor], self.alphas[row_tensor]
+        if isinstance(self.model, LatentActionModel):
+            reconstruction, _, _ = self.model(states, language, alpha, actions)
+            return torch.mean((reconstruction - actions) ** 2)
+        if noise and self.config.dart_sigma > 0:
+            columns = self.dart_state_columns
+            delta = torch.randn(states.shape[0], columns.stop - columns.start) * self.config.dart_sigma
+            states = states.clone()
+            states[:, columns] += delta * self.dart_state_inv_std
+            actions = actions.clone()
+            actions[:, : delta.shape[1]] -= DART_RETURN_GAIN * delta * self.dart_action_inv_scale
+        predicted, gripper_logit = self.model(states, language, alpha)
+        gripper_loss = torch.nn.functional.binary_cross_entropy_with_logits(gripper_logit, tensors.gripper[index])
+        return torch.mean((predicted - actions) ** 2) + gripper_loss
+
+    def validation_loss(self) -> float:
+        """Loss on the held-out episodes (no noise), or the training loss when nothing is held out."""
+        self.model.eval()
+        with torch.no_grad():
+            if self.val is None:
+                rows = self._draw(self.train_steps, np.random.default_rng(self.config.seed + 3))
+                value = float(self.loss(self.train, slice(None), rows, noise=False))
+            else:
+                value = float(self.loss(self.val, slice(None), self.val_rows, noise=False))
+        self.model.train()
+        return value
+
+    def held_out(self) -> HeldOut:
+        """The validation tensors (or the training ones when nothing is held out) for `quality`."""
+        tensors, steps, rows = (self.val, self.val_steps, self.val_rows) if self.val is not None else (self.train, self.train_steps, self._draw(self.train_steps, np.random.default_rng(self.config.seed + 3)))
+        row_tensor = torch.as_tensor(rows)
+        return HeldOut(tensors.states, self.language[row_tensor], self.alphas[row_tensor], tensors.actions, rows, self.normalization.action_scale, tensors.gripper)
+
+    def run(self, run_dir: Path, progress: bool = True) -> dict[str, Any]:
+        """Train for the configured epochs; keep the best weights in `run_dir`; return metrics."""
+        from tqdm import tqdm
+
+        best_loss, best_epoch, best_state = math.inf, -1, None
+        last_save, history = 0.0, []
+        started = time.perf_counter()
+        status = "complete"
+        bar = tqdm(range(self.config.epochs), desc=f"train {self.config.model}", unit="epoch", disable=not progress, leave=False)
+        count = len(self.train_steps)
+        initial_val_loss = self.validation_loss()
+        self.model.train()
+        try:
+            for epoch in bar:
+                order = self.rng.permutation(count)
+                rows = self._draw(self.train_steps[order], self.rng)
+                epoch_loss = 0.0
+                for start in range(0, count, self.config.batch_size):
+                    batch = order[start : start + self.config.batch_size]
+                    loss = self.loss(self.train, torch.as_tensor(batch), rows[start : start + self.config.batch_size], noise=True)
+                    self.optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+                    self.optimizer.step()
+                    epoch_loss += loss.item() * len(batch)
+                self.scheduler.step()
+                val_loss = self.validation_loss()
+                history.append({"epoch": epoch, "train_loss": epoch_loss / count, "val_loss": val_loss})
+                if val_loss < best_loss:
+                    best_loss, best_epoch = val_loss, epoch
+                    best_state = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+                    if time.perf_counter() - last_save > SAVE_INTERVAL_S:
+                        save_weights(run_dir, self.model, best_state)
+                        last_save = time.perf_counter()
+                bar.set_postfix(loss=f"{epoch_loss / count:.4f}", val=f"{val_loss:.4f}", best=f"{best_loss:.4f}")
+        except KeyboardInterrupt:
+            status = "interrupted"
+            raise
+        finally:
+            bar.close()
+            if best_state is not None:
+                save_weights(run_dir, self.model, best_state)
+                self.model.load_state_dict(best_state)
+            self.model.eval()
+            metrics: dict[str, Any] = {
+                "status": status,
+                "train_seconds": time.perf_counter() - started,
+                "epochs_run": len(history),
+                "best_epoch": best_epoch,
+                "best_val_loss": best_loss if best_state is not None else None,
+                "initial_val_loss": initial_val_loss,
+                "history": history,
+                "train_steps": int(count),
+                "val_steps": int(len(self.val_steps)),
+                "validation": "held-out episodes" if self.val is not None else "training episodes (nothing held out)",
+            }
+            if status == "complete" or best_state is not None:
+                metrics["held_out"] = self.quality()
+            write_json_atomic(Path(run_dir) / METRICS_FILE, metrics)
+        return metrics
+
+    def quality(self) -> dict[str, float]:
+        """Held-out quality of the current (best) weights."""
+        held_out = self.held_out()
+        if isinstance(self.model, ImitationPolicy):
+            return imitation_quality(self.model, held_out)
+        return latent_quality(self.model, held_out, seed=self.config.seed)
+
+
+def train(episodes: Sequence[Episode], config: TrainConfig, out_dir: Path, *, dataset_name: str = "", progress: bool = True, replace: bool = False) -> dict[str, Any]:
+    """Train `config.model` on `episodes` and write a run directory at `out_dir`; return its metrics.
+
+    Validates everything before writing; the run directory appears complete (with initial weights)
+    before the first epoch, and its weights are the best validation checkpoint from then on.
+    """
+    config.validate()
+    if not episodes:
+        raise UserInputError(f"{dataset_name or 'the dataset'} has no episodes; generate or import demonstrations first")
+    object_names = tuple(episodes[0].object_names)
+    if any(tuple(e.object_names) != object_names for e in episodes):
+        raise UserInputError(f"the episodes of {dataset_name or 'the dataset'} track different objects; train on one dataset at a time")
+    rates = {float(e.control_rate_hz) for e in episodes}
+    if len(rates) != 1:
+        raise UserInputError(f"the episodes of {dataset_name or 'the dataset'} have control rates {sorted(rates)} Hz; train on episodes of one rate")
+    samples = build_samples(episodes, config.action_space, object_names, need_language=config.model != "nolang", where=dataset_name or "the dataset")
+    train_episodes, val_episodes = split_episodes([episodes[i] for i in _kept_episodes(episodes, config)], config.val_fraction, config.seed)
+    train_steps = np.flatnonzero(np.isin(samples.episode_of_step, train_episodes))
+    val_steps = np.flatnonzero(np.isin(samples.episode_of_step, val_episodes))
+
+    encoder = shared_encoder(None if config.encoder == DEFAULT_ENCODER else config.encoder)
+    language = encoder.encode(list(samples.utterances)) if samples.utterances else np.zeros((0, encoder.dim), dtype=np.float32)
+    if samples.utterances:
+        threshold, selection = choose_threshold(language, samples.intents, encoder.encode(list(DISTRACTORS)))
+        gate = LearnedGate.fit(language, samples.alphas)
+    else:
+        threshold, selection = 1.0, {"method": "no utterances (no-language run)"}
+        gate = LearnedGate(np.zeros((encoder.dim, 3), dtype=np.float32), np.array([0.0, 0.0, 1.0], dtype=np.float32))
+    index = ExemplarIndex(samples.utterances, samples.intents, language, threshold, selection)
+    normalization = Normalization.fit(samples.states[train_steps], samples.actions[train_steps])
+
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        trainer = Trainer(config, samples, train_steps, val_steps, language, normalization)
+        run_config = {
+            "model": trainer.model_config.to_json(),
+            "train": asdict(config),
+            "action_space": config.action_space,
+            "object_names": list(object_names),
+            "state_dim": state_dim(len(object_names)),
+            "control_rate_hz": rates.pop(),
+            "encoder": config.encoder,
+            "gate": config.gate,
+            "dataset": dataset_name,
+            "lilac_robot_version": __version__,
+        }
+        with atomic_directory(Path(out_dir), replace=replace) as staging:
+            write_run(staging, run_config, trainer.model, normalization, index, gate)
+            write_json_atomic(staging / METRICS_FILE, {"status": "training"})
+        return trainer.run(Path(out_dir), progress=progress)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _kept_episodes(episodes: Sequence[Episode], config: TrainConfig) -> list[int]:
+    """Indices of the episodes `build_samples` kept (it skips utterance-less ones for language models)."""
+    return [i for i, e in enumerate(episodes) if config.model == "nolang" or e.utterances]

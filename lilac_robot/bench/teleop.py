@@ -1,0 +1,101 @@
+"""`lilac bench teleop`: time one full control step of the session loop in simulation.
+
+A step is: poll the input source, the controller's step (for latent actions: decode), the safety
+filter, the differential IK, and the command into the simulated arm, then the observation. The
+simulated arm's physics (MuJoCo substeps) runs inside the command but is not part of the control
+computation a real robot would need, so it is timed separately and subtracted:
+
+    step_ms          = wall time of one loop iteration (timing from the session log)
+    physics_ms       = time inside World.step during that iteration
+    step_ms_excluding_physics = step_ms - physics_ms      (what `step_p50_ms`/`step_p99_ms` report)
+
+The arm is driven with a slowly rotating stick through end-effector control at 10 Hz for
+N steps (300, or 60 with --quick) after 10 warm-up steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+WARMUP_STEPS = 10
+
+
+def _percentiles(values_ms: list[float]) -> dict[str, float]:
+    array = np.asarray(values_ms)
+    return {"p50": float(np.percentile(array, 50)), "p99": float(np.percentile(array, 99)), "max": float(array.max())}
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Time the steps (see the module docstring) and return the JSON result."""
+    from lilac_robot.control.base import UserInput
+    from lilac_robot.control.endeff import EndEffectorController
+    from lilac_robot.robot.safety import SafetyFilter
+    from lilac_robot.robot.sim import SimRobot
+    from lilac_robot.teleop.input import ScriptedInput
+    from lilac_robot.teleop.log import SessionLogWriter, read_session_log
+    from lilac_robot.teleop.session import run_session
+
+    steps = 60 if getattr(args, "quick", False) else 300
+    total = WARMUP_STEPS + steps
+    backend = SimRobot(control_rate_hz=10.0)
+    robot = SafetyFilter(backend)
+    robot.reset(0)
+    physics_s: list[float] = []
+    world_step = backend.world.step
+
+    def timed_world_step(n_substeps: int = 1) -> None:
+        started = time.perf_counter()
+        world_step(n_substeps)
+        physics_s[-1] += time.perf_counter() - started
+
+    backend.world.step = timed_world_step  # type: ignore[method-assign]  # bench-only instrumentation
+    angles = np.linspace(0.0, 4 * np.pi, total)
+    script = [UserInput(z=0.6 * np.array([np.cos(a), np.sin(a)])) for a in angles]
+
+    class _PhysicsMarker(ScriptedInput):
+        def poll(self, observation, control_space):  # type: ignore[override]
+            physics_s.append(0.0)  # a new step begins
+            return super().poll(observation, control_space)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log_path = Path(tmp) / "bench.jsonl"
+        log = SessionLogWriter(log_path, {"controller": "endeff", "bench": True})
+        controller = EndEffectorController()
+        controller.reset(robot.observe())
+        wall_started = time.perf_counter()
+        result = run_session(robot, controller, _PhysicsMarker(script), log=log, pace_wall_clock=False)
+        wall_s = time.perf_counter() - wall_started
+        log.close()
+        records = read_session_log(log_path).steps
+    step_ms = [sum(r["timing_ms"].values()) for r in records][WARMUP_STEPS:]
+    physics_ms = [1e3 * p for p in physics_s[: len(records)]][WARMUP_STEPS:]
+    control_ms = [s - p for s, p in zip(step_ms, physics_ms)]
+    control, full, physics = _percentiles(control_ms), _percentiles(step_ms), _percentiles(physics_ms)
+    timed = records[WARMUP_STEPS:]
+    parts = {name: _percentiles([r["timing_ms"][name] for r in timed])["p50"] for name in ("input", "controller", "observe")}
+    parts["safety_filter_and_ik"] = _percentiles([r["timing_ms"]["robot"] - p for r, p in zip(timed, physics_ms)])["p50"]
+    return {
+        "controller": "endeff",
+        "steps_timed": len(control_ms),
+        "outcome": result.outcome,
+        "step_p50_ms": control["p50"],
+        "step_p99_ms": control["p99"],
+        "step_max_ms": control["max"],
+        "step_with_physics_p50_ms": full["p50"],
+        "step_with_physics_p99_ms": full["p99"],
+        "physics_p50_ms": physics["p50"],
+        "physics_p99_ms": physics["p99"],
+        "p50_ms_by_part": parts,
+        "rate_achievable_hz_excluding_physics": 1e3 / control["p99"],
+        "rate_achieved_hz_with_physics": result.steps / wall_s,
+        "target_step_p99_ms": 1.0,
+        "machine": f"{platform.machine()} {os.cpu_count()} cpus, python {platform.python_version()}",
+    }

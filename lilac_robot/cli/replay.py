@@ -1,0 +1,25 @@
+"""`lilac replay LOG`: re-run a logged session in simulation and check it reproduces every command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("replay", help="re-run a session log in simulation; exit 1 unless every command is reproduced")
+    parser.add_argument("log", type=Path, help="a session log written by lilac teleop or lilac record")
+    parser.add_argument("--run", type=Path, help="use this run folder instead of the one named in the log")
+    parser.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from lilac_robot.teleop.log import read_session_log
+    from lilac_robot.teleop.replay import replay_session
+
+    log = read_session_log(args.log)
+    report = replay_session(log, args.run)
+    print(json.dumps({**asdict(report), "identical": report.identical, "torn_tail": log.torn_tail}, indent=2, sort_keys=True))
+    return 0 if report.identical else 1

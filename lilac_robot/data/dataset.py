@@ -17,7 +17,7 @@ import contextlib
 import fcntl
 import json
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -166,15 +166,19 @@ def read_episodes(path: Path) -> list[Episode]:
 class EpisodeWriter:
     """Appends episodes to a dataset directory, one atomic file per episode.
 
-    Use as a context manager. Opening creates the directory and its manifest if needed; an existing
-    dataset is appended to only if its schema version and object order match. `write(episode)`
+    Use as a context manager. Opening creates the directory and its manifest (with `description`
+    and the JSON-serialisable `manifest_extra` keys) if needed; an existing dataset is appended to
+    only if its schema version and object order match. `write(episode)`
     validates the episode and returns once its file is durable on disk.
     """
 
-    def __init__(self, path: Path, object_names: Sequence[str], *, description: str = "") -> None:
+    def __init__(
+        self, path: Path, object_names: Sequence[str], *, description: str = "", manifest_extra: Mapping[str, Any] | None = None
+    ) -> None:
         self.path = Path(path)
         self.object_names = tuple(object_names)
         self.description = description
+        self.manifest_extra = dict(manifest_extra or {})
         self.episodes_written = 0
         self._lock_fd: int | None = None
         self._next_index = 0
@@ -203,6 +207,7 @@ class EpisodeWriter:
                     "object_names": list(self.object_names),
                     "created_by": f"lilac-robot {__version__}",
                     "description": self.description,
+                    **self.manifest_extra,
                 },
             )
         existing = episode_files(self.path)

@@ -30,7 +30,10 @@ class TerminalConsole:
 
     def _read_lines(self) -> None:
         while not self._closed.is_set():
-            line = self._stream.readline()
+            try:
+                line = self._stream.readline()
+            except (OSError, ValueError):  # stdin closed or not readable (no terminal): no language input
+                return
             if line == "":  # end of input
                 return
             self._lines.put(line.strip())

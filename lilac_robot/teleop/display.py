@@ -93,6 +93,7 @@ class OverlayRenderer:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, *, width: int = 640, height: int = 480, camera: Any = "user") -> None:
         self._data = data
+        self.width, self.height = width, height
         self._renderer = mujoco.Renderer(model, height=height, width=width)
         self._camera = camera
 

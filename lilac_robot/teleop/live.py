@@ -154,17 +154,19 @@ class LiveSession:
 
 def open_video(stack: contextlib.ExitStack, path: Path, world: Any, fps: float) -> Callable[..., None]:
     """A display that appends overlay frames to an .mp4 written atomically when `stack` closes."""
-    import imageio.v2 as imageio
+    import imageio_ffmpeg
 
     from lilac_robot.teleop.display import OverlayRenderer
 
     renderer = OverlayRenderer(world.model, world.data)
     stack.callback(renderer.close)
     tmp_path = stack.enter_context(atomic_path(Path(path)))
-    writer = imageio.get_writer(tmp_path, format="FFMPEG", fps=fps, macro_block_size=16)  # type: ignore[arg-type]
+    # The temporary name has no .mp4 suffix, so the container is named explicitly.
+    writer = imageio_ffmpeg.write_frames(str(tmp_path), (renderer.width, renderer.height), fps=fps, output_params=["-f", "mp4"])
+    writer.send(None)  # start ffmpeg
     stack.callback(writer.close)
 
     def add_frame(obs: Observation, space: Any, status: ControllerStatus) -> None:
-        writer.append_data(renderer.render(np.asarray(obs.ee_position_base), space, status))
+        writer.send(np.ascontiguousarray(renderer.render(np.asarray(obs.ee_position_base), space, status)))
 
     return add_frame

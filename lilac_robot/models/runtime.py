@@ -92,27 +92,45 @@ class UtteranceParser:
         self.gate = gate
         self.encoder = encoder
 
-    def parse(self, utterance: object) -> ParseResult:
-        """Never raises: anything that cannot be understood comes back rejected with a reason."""
+    def _embed(self, utterance: object) -> tuple[str, str | None, np.ndarray | None, str | None]:
+        """(display text, cleaned text, unit embedding, reason); embedding None when refused."""
         text = utterance if isinstance(utterance, str) else repr(utterance)
         screened = screen_utterance(utterance)
         if screened.text is None:
-            return ParseResult(text, None, None, 0.0, False, None, self.gate.name, (), screened.reason)
+            return text, None, None, screened.reason
         try:
-            embedding = self.encoder.encode([screened.text])[0]
+            return text, screened.text, self.encoder.encode([screened.text])[0], None
         except Exception as error:  # noqa: BLE001 -- a tokenizer failure on odd input must not stop the robot
             log.warning("could not encode %r: %s", screened.text[:80], error)
-            return ParseResult(text, None, None, 0.0, False, None, self.gate.name, (), f"the utterance could not be encoded ({type(error).__name__})")
+            return text, None, None, f"the utterance could not be encoded ({type(error).__name__})"
+
+    def _gate_name(self) -> str:
+        if isinstance(self.gate, PromptGate) and self.gate.last_fallback_reason is not None:
+            return f"prompt->{self.gate.fallback.name}"
+        return self.gate.name
+
+    def parse(self, utterance: object) -> ParseResult:
+        """Never raises: anything that cannot be understood comes back rejected with a reason."""
+        text, cleaned, embedding, reason = self._embed(utterance)
+        if embedding is None or cleaned is None:
+            return ParseResult(text, None, None, 0.0, False, None, self.gate.name, (), reason)
         closest = tuple(self.index.nearest(embedding, 3))
         best = closest[0]
         if not self.index.accepts(best.similarity):
             reason = f"not understood: the closest known utterance is {best.exemplar!r} (similarity {best.similarity:.2f} < {self.index.threshold:.2f})"
             return ParseResult(text, best.exemplar, best.intent, best.similarity, False, None, self.gate.name, closest, reason)
-        alpha = float(self.gate.alpha(screened.text, embedding, best.exemplar))
-        gate_name = self.gate.name
-        if isinstance(self.gate, PromptGate) and self.gate.last_fallback_reason is not None:
-            gate_name = f"prompt->{self.gate.fallback.name}"
-        return ParseResult(text, best.exemplar, best.intent, best.similarity, True, alpha, gate_name, closest)
+        alpha = float(self.gate.alpha(cleaned, embedding, best.exemplar))
+        return ParseResult(text, best.exemplar, best.intent, best.similarity, True, alpha, self._gate_name(), closest)
+
+    def gate_value(self, utterance: object) -> dict[str, Any]:
+        """{"utterance", "alpha", "gate", "accepted", "reason"}: the gate's alpha for any encodable
+        utterance, accepted by the index or not (for inspecting gates); alpha None if refused."""
+        text, cleaned, embedding, reason = self._embed(utterance)
+        if embedding is None or cleaned is None:
+            return {"utterance": text, "alpha": None, "gate": self.gate.name, "accepted": False, "reason": reason}
+        best = self.index.nearest(embedding, 1)[0]
+        alpha = float(self.gate.alpha(cleaned, embedding, best.exemplar))
+        return {"utterance": text, "alpha": alpha, "gate": self._gate_name(), "accepted": self.index.accepts(best.similarity), "reason": None}
 
 
 def _numpy(tensor: torch.Tensor) -> np.ndarray:

@@ -9,7 +9,7 @@ TCP target is the pose at q_ref advanced by the held twist (v, w) in the base fr
     p* = p(q_ref) + v T,        R* = exp([w] T) R(q_ref)
 
 and mink solves the QP  min_qdot  |J qdot T - e(p*, R*)|^2 + c_post |qdot T - (q_home - q_ref)|^2
-+ damping, subject to joint position limits (reached with gain 0.95) and the FR3's published
++ damping (orientation residual weighted by `ORIENTATION_COST`), subject to joint position limits (reached with gain 0.95) and the FR3's published
 joint velocity limits (`JOINT_SPEED_LIMITS_RAD_S`); the small posture term (c_post) uses the
 redundant DoF to stay near the home pose. Within the period q_ref moves linearly at qdot
 (reference updated every `REFERENCE_SUBSTEPS` substeps) and the joint servos track it with
@@ -39,6 +39,9 @@ MAX_CONTROL_RATE_HZ: Final[float] = 100.0
 REFERENCE_SUBSTEPS: Final[int] = 5  # the servo reference is refreshed at 100 Hz
 RESYNC_ERROR_RAD: Final[float] = 0.05
 POSTURE_COST: Final[float] = 1e-3
+# Per-period orientation errors (rad) are ~10x position errors (m) at the speeds used, so this
+# weight makes the QP give up orientation before position when both cannot be met.
+ORIENTATION_COST: Final[float] = 0.1
 IK_DAMPING: Final[float] = 1e-4
 
 
@@ -71,7 +74,7 @@ class TwistIK:
         model = build_arm_model()
         self.configuration = mink.Configuration(model)
         self._q = model.qpos0.copy()
-        self.frame_task = mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=1.0, gain=1.0)
+        self.frame_task = mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=ORIENTATION_COST, gain=1.0)
         self.posture_task = mink.PostureTask(model, cost=POSTURE_COST)
         posture = model.qpos0.copy()
         posture[:ARM_DOF] = HOME_JOINT_POSITIONS

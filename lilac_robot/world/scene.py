@@ -96,6 +96,8 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
             if geom.parent.name in ("left_finger", "right_finger"):
                 geom.condim = 4
                 geom.friction = [1.5, 0.01, 0.001]
+                geom.solref = [0.005, 1.0]  # stiffer than the default so a grip sinks in < 1 mm
+                geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
     # The Menagerie hand inherits the arm's joint armature and friction, which leaves it with ~2 N
     # of grip that barely closes; re-tune it to a servo on the finger opening: grip force
     # GRIPPER_STIFFNESS_N_M * (target - opening) / 2 per finger (~25 N on a 0.04 m object),
@@ -211,6 +213,8 @@ class World:
             name: self.model.joint(f"{name}_free").qposadr[0]
             for name in objects.TRACKED_OBJECTS + tuple(objects.marble_name(i) for i in range(objects.NUM_MARBLES))
         }
+        self._robot_body_ids = np.array([self.model.body(n).id for n in ("fr3_link0", *ARM_BODIES)])
+        self._arm_body_ids = np.array([self.model.body(n).id for n in ARM_BODIES if not n.endswith("finger")])
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.layout: Layout = sample_layout(seed, condition)
         self.reset(seed, condition)
@@ -321,9 +325,27 @@ class World:
         adr = self._free_qpos[name]
         return self.data.qpos[adr : adr + 3].copy(), self.data.qpos[adr + 3 : adr + 7].copy()
 
+    def object_linear_speed(self, name: str) -> float:
+        """Speed of an object's body origin, m/s."""
+        adr = self.model.jnt_dofadr[self.model.joint(f"{name}_free").id]
+        return float(np.linalg.norm(self.data.qvel[adr : adr + 3]))
+
     def marble_positions(self) -> np.ndarray:
         """(NUM_MARBLES, 3) marble centres, m, base frame."""
         return np.array([self.data.qpos[self._free_qpos[objects.marble_name(i)] :][:3] for i in range(objects.NUM_MARBLES)])
 
     def body_id(self, name: str) -> int:
         return self._body_ids[name]
+
+    def arm_contacts(self) -> list[tuple[str, str]]:
+        """(robot body, other body) for each contact of the arm or hand (fingers excluded) with the scene."""
+        if self.data.ncon == 0:
+            return []
+        body_of_geom = self.model.geom_bodyid
+        b1 = body_of_geom[self.data.contact.geom1]
+        b2 = body_of_geom[self.data.contact.geom2]
+        found = []
+        for robot_body, other in ((b1, b2), (b2, b1)):
+            hits = np.isin(robot_body, self._arm_body_ids) & ~np.isin(other, self._robot_body_ids)
+            found.extend((self.model.body(int(a)).name, self.model.body(int(b)).name) for a, b in zip(robot_body[hits], other[hits]))
+        return found

@@ -1,0 +1,214 @@
+"""The five tasks of the user study: physical success checks and failure causes from the sim state.
+
+Call `task.reset(world)` at the start of an episode and `task.evaluate(world)` once per control
+step: some failures are remembered between calls (a toppled pedestal stays a failure even if it
+were stood up again). Each check reads only the MuJoCo state.
+
+Success (all "resting" objects: not held by the grasp assist and slower than 0.03 m/s):
+
+| task id            | success                                                                    |
+| ------------------ | -------------------------------------------------------------------------- |
+| pick-banana        | the banana rests inside the basket's walls, above its floor                |
+| pick-fruit-basket  | the basket rests upright on the tray, its centre over the tray             |
+| pick-cereal        | the bowl rests upright on the tray, centre over it; pedestal never toppled |
+| pour-cereal        | >= 60% of the marbles are inside the bowl                                  |
+| pour-coffee        | >= 60% of the marbles are inside the mug                                   |
+
+Failure causes (`FAILURE_CAUSES`), the first one that happens is reported:
+
+* `object-dropped`: the carried object fell off the table, or it was lifted (> 3 cm above its
+  start) and now rests, released, somewhere that is not a success;
+* `collision`: the arm or hand (not the fingers) touches the table or any object, or an object
+  the task does not involve has been pushed more than 5 cm from where it started;
+* `pedestal-toppled`: (pick-cereal, pour-cereal) the pedestal tilted more than 30 degrees;
+* `spilled`: (pour tasks) so many marbles lie outside the cup and the target that 60% can no
+  longer end inside it;
+* `timeout`: the time limit (`Task.time_limit_s`) passed without success.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Final
+
+import numpy as np
+
+from lilac_robot.intents import TASK_IDS
+from lilac_robot.world import objects
+from lilac_robot.world.scene import World
+
+FAILURE_CAUSES: Final[tuple[str, ...]] = ("object-dropped", "collision", "pedestal-toppled", "spilled", "timeout")
+MARBLE_FRACTION_FOR_SUCCESS: Final[float] = 0.6
+RESTING_SPEED_M_S: Final[float] = 0.03
+LIFTED_M: Final[float] = 0.03
+PUSHED_M: Final[float] = 0.05
+TOPPLED_RAD: Final[float] = math.radians(30.0)
+UPRIGHT_RAD: Final[float] = math.radians(20.0)
+OFF_TABLE_Z_M: Final[float] = -0.05
+
+
+@dataclass(frozen=True)
+class TaskStatus:
+    """Outcome so far: `success` once the goal holds; `failure_cause` one of `FAILURE_CAUSES`."""
+
+    success: bool
+    failure_cause: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.success or self.failure_cause is not None
+
+
+def _to_local(world: World, name: str, point: np.ndarray) -> np.ndarray:
+    """`point` (base frame) expressed in the frame of object `name`."""
+    position, quat = world.object_pose(name)
+    return _rotation(quat).T @ (point - position)
+
+
+def _rotation(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def tilt_rad(world: World, name: str) -> float:
+    """Angle between the object's z axis and base +z, rad."""
+    return float(math.acos(np.clip(_rotation(world.object_pose(name)[1])[2, 2], -1.0, 1.0)))
+
+
+def is_resting(world: World, name: str) -> bool:
+    return world.grasp.held_object != name and world.object_linear_speed(name) < RESTING_SPEED_M_S
+
+
+def banana_in_basket(world: World) -> bool:
+    local = _to_local(world, "basket", world.object_pose("banana")[0])
+    half_x, half_y, height = objects.BASKET_SIZE_M[0] / 2, objects.BASKET_SIZE_M[1] / 2, objects.BASKET_SIZE_M[2]
+    inside = abs(local[0]) < half_x and abs(local[1]) < half_y and -0.005 < local[2] < height
+    return inside and is_resting(world, "banana")
+
+
+def resting_on_tray(world: World, name: str) -> bool:
+    """Upright, centre over the tray, bottom within 2 cm of the tray top, at rest."""
+    local = _to_local(world, "tray", world.object_pose(name)[0])
+    half_x, half_y, top = objects.TRAY_SIZE_M[0] / 2, objects.TRAY_SIZE_M[1] / 2, objects.TRAY_SIZE_M[2]
+    on_top = abs(local[0]) < half_x and abs(local[1]) < half_y and -0.005 < local[2] - top < 0.02
+    return on_top and tilt_rad(world, name) < UPRIGHT_RAD and is_resting(world, name)
+
+
+def marbles_inside(world: World, container: str, shape: objects.ContainerShape) -> np.ndarray:
+    """Boolean mask of the marbles whose centres are inside `container`'s walls, below its rim."""
+    position, quat = world.object_pose(container)
+    local = (world.marble_positions() - position) @ _rotation(quat)
+    radial = np.linalg.norm(local[:, :2], axis=1)
+    return (radial < shape.inner_radius) & (local[:, 2] > 0.0) & (local[:, 2] < shape.height + objects.MARBLE_RADIUS_M)
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What distinguishes one task: its carried object, the objects it may move, its goal."""
+
+    task_id: str
+    carried: str
+    involved: tuple[str, ...]
+    time_limit_s: float
+    success: Callable[[World], bool]
+    target_container: tuple[str, objects.ContainerShape] | None = None
+    watches_pedestal: bool = False
+
+
+TASK_SPECS: Final[dict[str, TaskSpec]] = {
+    spec.task_id: spec
+    for spec in (
+        TaskSpec("pick-banana", "banana", ("banana", "basket"), 30.0, banana_in_basket),
+        TaskSpec("pick-fruit-basket", "basket", ("basket", "tray"), 30.0, lambda w: resting_on_tray(w, "basket")),
+        TaskSpec("pick-cereal", "bowl", ("bowl", "pedestal", "tray"), 30.0, lambda w: resting_on_tray(w, "bowl"), watches_pedestal=True),
+        TaskSpec(
+            "pour-cereal",
+            "cup",
+            ("cup", "bowl"),
+            40.0,
+            lambda w: marbles_inside(w, "bowl", objects.BOWL).mean() >= MARBLE_FRACTION_FOR_SUCCESS,
+            target_container=("bowl", objects.BOWL),
+            watches_pedestal=True,
+        ),
+        TaskSpec(
+            "pour-coffee",
+            "cup",
+            ("cup", "mug"),
+            40.0,
+            lambda w: marbles_inside(w, "mug", objects.MUG).mean() >= MARBLE_FRACTION_FOR_SUCCESS,
+            target_container=("mug", objects.MUG),
+        ),
+    )
+}
+
+
+class Task:
+    """One task's checks over an episode; see the module docstring."""
+
+    def __init__(self, spec: TaskSpec):
+        self.spec = spec
+        self.task_id = spec.task_id
+        self.time_limit_s = spec.time_limit_s
+        self.status = TaskStatus(success=False)
+        self._start_time_s = 0.0
+        self._start_positions: dict[str, np.ndarray] = {}
+        self._carried_lifted = False
+
+    def reset(self, world: World) -> None:
+        self._start_time_s = world.time_s
+        self._start_positions = {name: world.object_pose(name)[0] for name in objects.TRACKED_OBJECTS}
+        self._carried_lifted = False
+        self.status = TaskStatus(success=False)
+
+    def elapsed_s(self, world: World) -> float:
+        return world.time_s - self._start_time_s
+
+    def evaluate(self, world: World) -> TaskStatus:
+        """Update and return the status; a failure, once found, is kept."""
+        if self.status.failure_cause is not None:
+            return self.status
+        success = self.spec.success(world)
+        cause = None if success else self._failure_cause(world)
+        self.status = TaskStatus(success=bool(success), failure_cause=cause)
+        return self.status
+
+    def _failure_cause(self, world: World) -> str | None:
+        carried = self.spec.carried
+        position = world.object_pose(carried)[0]
+        if position[2] > self._start_positions[carried][2] + LIFTED_M:
+            self._carried_lifted = True
+        if position[2] < OFF_TABLE_Z_M or (self._carried_lifted and is_resting(world, carried) and position[2] < self._start_positions[carried][2] + LIFTED_M):
+            return "object-dropped"
+        if world.arm_contacts():
+            return "collision"
+        for name in objects.TRACKED_OBJECTS:
+            if name not in self.spec.involved and np.linalg.norm(world.object_pose(name)[0] - self._start_positions[name]) > PUSHED_M:
+                return "collision"
+        if self.spec.watches_pedestal and tilt_rad(world, "pedestal") > TOPPLED_RAD:
+            return "pedestal-toppled"
+        if self.spec.target_container is not None and self._spilled(world):
+            return "spilled"
+        if self.elapsed_s(world) > self.time_limit_s:
+            return "timeout"
+        return None
+
+    def _spilled(self, world: World) -> bool:
+        name, shape = self.spec.target_container
+        retained = marbles_inside(world, name, shape) | marbles_inside(world, "cup", objects.CUP)
+        airborne = world.marble_positions()[:, 2] > LIFTED_M + objects.MARBLE_RADIUS_M
+        could_still_succeed = (retained | airborne).mean()
+        return could_still_succeed < MARBLE_FRACTION_FOR_SUCCESS
+
+
+def make_task(task_id: str) -> Task:
+    """The `Task` for one of `intents.TASK_IDS`."""
+    if task_id not in TASK_SPECS:
+        raise KeyError(f"unknown task id {task_id!r}; valid: {', '.join(TASK_IDS)}")
+    return Task(TASK_SPECS[task_id])

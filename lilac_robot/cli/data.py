@@ -1,4 +1,4 @@
-"""`lilac data ...`: import the public LILA dataset, inspect and plot datasets."""
+"""`lilac data ...`: generate demonstrations, import the public LILA dataset, inspect and plot datasets."""
 
 from __future__ import annotations
 
@@ -6,13 +6,24 @@ import argparse
 import json
 from pathlib import Path
 
-from lilac_robot.cli._common import parse_tasks
+from lilac_robot.cli._common import parse_tasks, require_positive, require_seed
 from lilac_robot.errors import UserInputError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("data", help="import, inspect and plot demonstration datasets")
+    parser = subparsers.add_parser("data", help="generate, import, inspect and plot demonstration datasets")
     commands = parser.add_subparsers(dest="data_command", required=True, metavar="SUBCOMMAND")
+
+    generate = commands.add_parser("generate", help="scripted-expert task demonstrations plus correction demonstrations in simulation")
+    generate.add_argument("--tasks", default="all", help="'all' or comma-separated task ids (default: all)")
+    generate.add_argument("--demos-per-task", type=int, default=10, help="expert demonstrations per task (default: 10)")
+    generate.add_argument("--corrections-per-intent", type=int, default=None,
+                          help="correction episodes per correction id (default: 2 x demos-per-task)")
+    generate.add_argument("--utterances-per-episode", type=int, default=4, help="phrasings sampled per episode (default: 4)")
+    generate.add_argument("--out", type=Path, required=True, help="new dataset folder to write")
+    generate.add_argument("--seed", type=int, default=0, help="master seed for scenes and sampling (default: 0)")
+    generate.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of CPUs)")
+    generate.set_defaults(handler=_generate)
 
     import_lila = commands.add_parser("import-lila", help="convert the public LILA release into a dataset")
     import_lila.add_argument("lila_dir", type=Path, metavar="DIR", help="the LILA folder (holding lila-demonstrations-mturk/ and il-demonstrations-mturk/)")
@@ -35,6 +46,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _require_new_output(out: Path) -> None:
     if out.exists():
         raise UserInputError(f"{out} already exists; choose a new output folder or remove it first")
+
+
+def _generate(args: argparse.Namespace) -> int:
+    tasks = parse_tasks(args.tasks)
+    require_positive("demos-per-task", args.demos_per_task)
+    require_positive("utterances-per-episode", args.utterances_per_episode)
+    corrections = 2 * args.demos_per_task if args.corrections_per_intent is None else args.corrections_per_intent
+    if corrections < 0:
+        raise UserInputError(f"--corrections-per-intent must be zero or positive, got {corrections}")
+    if args.workers is not None:
+        require_positive("workers", args.workers)
+    seed = require_seed(args.seed)
+    _require_new_output(args.out)
+    from lilac_robot.data.generate import GenerationPlan, generate_dataset
+
+    plan = GenerationPlan(
+        tasks=tasks,
+        demos_per_task=args.demos_per_task,
+        corrections_per_intent=corrections,
+        utterances_per_episode=args.utterances_per_episode,
+        seed=seed,
+    )
+    counts = generate_dataset(plan, args.out, workers=args.workers)
+    print(
+        f"wrote {counts['episodes']} episodes to {args.out}: {counts['tasks']} task demonstrations "
+        f"({counts['failed_tasks']} unsuccessful, kept and flagged), {counts['corrections']} corrections "
+        f"({counts['corrections_skipped']} could not be placed)"
+    )
+    return 0
 
 
 def _import_lila(args: argparse.Namespace) -> int:

@@ -6,6 +6,8 @@ the user has allowed it: the CLI sets `HF_HUB_OFFLINE=1` unless told otherwise).
 
 Embeddings are L2-normalised float32 rows, so the cosine similarity of two utterances is their dot
 product. Encodings are cached per exact string: the control loop sees the same corrections often.
+Encoding runs on `threads` torch threads (default 1): on a loaded 2-core machine two threads made
+one short sentence 7x slower (225 ms vs 32 ms) through oversubscription.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ def resolve_encoder_path(name_or_path: str | None) -> str:
 class SentenceEncoder:
     """A sentence-transformers model with a per-string cache; `encode` returns (N, dim) unit rows."""
 
-    def __init__(self, name_or_path: str | None = None) -> None:
+    def __init__(self, name_or_path: str | None = None, threads: int = 1) -> None:
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
         from sentence_transformers import SentenceTransformer
 
@@ -48,6 +50,7 @@ class SentenceEncoder:
         self._model = SentenceTransformer(path, device="cpu")
         dimension = getattr(self._model, "get_embedding_dimension", None) or self._model.get_sentence_embedding_dimension
         self.dim = int(dimension())
+        self.threads = threads
         self._cache: OrderedDict[str, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
 
@@ -55,7 +58,7 @@ class SentenceEncoder:
         """(N, dim) float32 L2-normalised embeddings of `texts`, computed once per distinct string."""
         missing = [t for t in dict.fromkeys(texts) if t not in self._cache]
         if missing:
-            rows = self._model.encode(list(missing), batch_size=64, convert_to_numpy=True, normalize_embeddings=True, show_progress_bar=False)
+            rows = self._run(list(missing))
             with self._lock:
                 for text, row in zip(missing, np.asarray(rows, dtype=np.float32)):
                     self._cache[text] = row
@@ -67,8 +70,17 @@ class SentenceEncoder:
 
     def _encode_one(self, text: str) -> np.ndarray:
         # Only reached when a batch larger than the cache evicted its own rows.
-        row = self._model.encode([text], convert_to_numpy=True, normalize_embeddings=True, show_progress_bar=False)[0]
-        return np.asarray(row, dtype=np.float32)
+        return np.asarray(self._run([text])[0], dtype=np.float32)
+
+    def _run(self, texts: list[str]) -> np.ndarray:
+        import torch
+
+        previous = torch.get_num_threads()
+        torch.set_num_threads(self.threads)
+        try:
+            return self._model.encode(texts, batch_size=64, convert_to_numpy=True, normalize_embeddings=True, show_progress_bar=False)
+        finally:
+            torch.set_num_threads(previous)
 
 
 _SHARED: dict[str, SentenceEncoder] = {}

@@ -104,7 +104,7 @@ def _grasp(task_id: str, obs: Observation) -> Grasp:
         point = position + rotation.apply([0.0, 0.0, objects.BANANA_RADIUS_M])
         return Grasp(point, _grasp_yaw_near(hand, yaw + math.pi / 2), 2 * objects.BANANA_RADIUS_M)
     if carried == "basket":  # the handle bar nearer the robot, fingers across the bar
-        handle_x = objects.BASKET_SIZE_M[0] / 2 + objects.BASKET_HANDLE_OFFSET_M
+        handle_x = objects.basket_handle_x()
         ends = [position + rotation.apply([sign * handle_x, 0.0, objects.BASKET_HANDLE_HEIGHT_M]) for sign in (-1.0, 1.0)]
         point = min(ends, key=lambda p: float(np.hypot(p[0], p[1])))
         return Grasp(point, _grasp_yaw_near(hand, yaw), 2 * objects.BASKET_HANDLE_RADIUS_M)

@@ -8,7 +8,8 @@ except the banana, whose frame is at the middle of its central segment on the ta
 | object   | colour          | size (m)                                        | mass (kg) |
 | -------- | --------------- | ----------------------------------------------- | --------- |
 | banana   | yellow          | 0.19 long (3-capsule arc), 0.036 thick          | 0.12      |
-| basket   | purple + green  | 0.28 x 0.20 x 0.10, handles 0.03 out at +-x ends | 0.30      |
+| basket   | purple + green  | 0.28 x 0.20 x 0.10; handle bars 0.03 above the  | 0.30      |
+|          |                 | two end walls                                   |           |
 | bowl     | green           | 0.15 dia x 0.06 tall                            | 0.15      |
 | pedestal | grey            | 0.10 dia x 0.10 tall (cylinder)                 | 0.40      |
 | cup      | blue            | 0.07 dia x 0.10 tall (*)                        | 0.10      |
@@ -76,10 +77,9 @@ BANANA_MASS_KG: Final[float] = 0.12
 
 BASKET_SIZE_M: Final[tuple[float, float, float]] = (0.28, 0.20, 0.10)
 BASKET_WALL_M: Final[float] = 0.008
-BASKET_HANDLE_OFFSET_M: Final[float] = 0.03  # handle bar axis distance outside each end wall
 BASKET_HANDLE_RADIUS_M: Final[float] = 0.008
 BASKET_HANDLE_HALF_LENGTH_M: Final[float] = 0.04
-BASKET_HANDLE_HEIGHT_M: Final[float] = 0.085
+BASKET_HANDLE_HEIGHT_M: Final[float] = 0.13  # handle bar axis above the basket's bottom
 BASKET_MASS_KG: Final[float] = 0.30
 
 BOWL: Final[ContainerShape] = ContainerShape(outer_radius=0.075, height=0.06, wall=0.005, bottom=0.006)
@@ -102,7 +102,7 @@ OBJECT_FRICTION: Final[tuple[float, float, float]] = (1.0, 0.01, 0.001)
 # Footprint half-extents (m) along the object's own x and y, for non-overlap checks of layouts.
 FOOTPRINT_HALF_M: Final[dict[str, tuple[float, float]]] = {
     "banana": (0.10, 0.05),
-    "basket": (BASKET_SIZE_M[0] / 2 + BASKET_HANDLE_OFFSET_M + 0.01, BASKET_SIZE_M[1] / 2),
+    "basket": (BASKET_SIZE_M[0] / 2, BASKET_SIZE_M[1] / 2),
     "bowl": (BOWL.outer_radius, BOWL.outer_radius),
     "cup": (CUP.outer_radius, CUP.outer_radius),
     "mug": (MUG.outer_radius, MUG.outer_radius + 0.03),
@@ -225,7 +225,7 @@ def add_banana(spec: mujoco.MjSpec) -> None:
 
 
 def add_basket(spec: mujoco.MjSpec) -> None:
-    """Open box with a green handle bar (along y) 0.03 m outside each end wall (+-x)."""
+    """Open box; over each end wall (+-x) a green handle bar along y on two short posts."""
     adder = _GeomAdder(_free_body(spec, "basket"), RGBA["basket"])
     lx, ly, lz = (s / 2 for s in BASKET_SIZE_M)
     t = BASKET_WALL_M / 2
@@ -234,23 +234,28 @@ def add_basket(spec: mujoco.MjSpec) -> None:
     for sign in (-1.0, 1.0):
         adder.add(mujoco.mjtGeom.mjGEOM_BOX, (t, ly, wall_half), (sign * (lx - t), 0.0, lz + t / 2))
         adder.add(mujoco.mjtGeom.mjGEOM_BOX, (lx, t, wall_half), (0.0, sign * (ly - t), lz + t / 2))
-    handle_x = lx + BASKET_HANDLE_OFFSET_M
+    post_half = (BASKET_HANDLE_HEIGHT_M - BASKET_SIZE_M[2]) / 2
     for sign in (-1.0, 1.0):
         adder.add(
             mujoco.mjtGeom.mjGEOM_CAPSULE,
             (BASKET_HANDLE_RADIUS_M, BASKET_HANDLE_HALF_LENGTH_M),
-            (sign * handle_x, 0.0, BASKET_HANDLE_HEIGHT_M),
+            (sign * basket_handle_x(), 0.0, BASKET_HANDLE_HEIGHT_M),
             _axis_quat((1, 0, 0), math.pi / 2),
             rgba=RGBA["handle"],
         )
-        for side in (-1.0, 1.0):  # the two arms joining the bar to the wall
+        for side in (-1.0, 1.0):
             adder.add(
                 mujoco.mjtGeom.mjGEOM_BOX,
-                (BASKET_HANDLE_OFFSET_M / 2, 0.005, 0.005),
-                (sign * (lx + BASKET_HANDLE_OFFSET_M / 2), side * (BASKET_HANDLE_HALF_LENGTH_M - 0.005), BASKET_HANDLE_HEIGHT_M),
+                (t, 0.005, post_half),
+                (sign * basket_handle_x(), side * BASKET_HANDLE_HALF_LENGTH_M, BASKET_SIZE_M[2] + post_half),
                 rgba=RGBA["handle"],
             )
     adder.set_total_mass(BASKET_MASS_KG)
+
+
+def basket_handle_x() -> float:
+    """x (basket frame) of the +x handle bar's axis: straight above the end wall."""
+    return BASKET_SIZE_M[0] / 2 - BASKET_WALL_M / 2
 
 
 def add_bowl_and_pedestal(spec: mujoco.MjSpec) -> None:
@@ -291,7 +296,10 @@ def add_marbles(spec: mujoco.MjSpec) -> None:
     for i in range(NUM_MARBLES):
         adder = _GeomAdder(_free_body(spec, marble_name(i)), RGBA["marble"], MARBLE_CONTYPE, MARBLE_CONAFFINITY)
         geom = adder.add(mujoco.mjtGeom.mjGEOM_SPHERE, (MARBLE_RADIUS_M,), (0.0, 0.0, 0.0))
-        geom.condim = 3  # rolling friction is not needed for marbles; condim 3 is cheaper
+        # Frictionless contacts (one constraint row instead of four): glass marbles roll almost
+        # freely anyway, and the priority makes the marble's condim win over its partner's.
+        geom.condim = 1
+        geom.priority = 1
         adder.set_total_mass(MARBLE_MASS_KG)
 
 

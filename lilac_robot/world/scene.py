@@ -51,7 +51,7 @@ TABLE_HALF_SIZE_M: Final[tuple[float, float, float]] = (0.55, 0.75, 0.02)
 TABLE_CENTRE_X_M: Final[float] = 0.40
 CAMERAS: Final[dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]]] = {
     # name: (eye, look-at point), base frame, m. "user" is the person's view from behind the robot.
-    "user": ((-0.55, 0.0, 0.75), (0.50, 0.0, 0.05)),
+    "user": ((-0.35, 0.0, 1.25), (0.55, 0.0, 0.0)),
     "front": ((1.35, 0.0, 0.70), (0.45, 0.0, 0.10)),
     "top": ((0.48, 0.0, 1.45), (0.48, 0.0, 0.0)),
 }
@@ -89,12 +89,18 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
     robot_bodies = {"fr3_link0", *ARM_BODIES}
     for name in ARM_BODIES:
         spec.body(name).gravcomp = 1.0
+    # Franka's joint controllers compensate joint friction as they do gravity; modelling the
+    # MJCF's frictionloss would add seven always-active constraint rows for no behavioural change.
+    for name in ARM_JOINTS:
+        spec.joint(name).frictionloss = 0.0
     for geom in spec.geoms:
         if geom.parent.name in robot_bodies and (geom.contype or geom.conaffinity):
             geom.contype = objects.ROBOT_CONTYPE
             geom.conaffinity = objects.ROBOT_CONAFFINITY
             if geom.parent.name in ("left_finger", "right_finger"):
-                geom.condim = 4
+                # condim 3: the grasp assist resists twisting, so torsional friction would only
+                # add constraint rows.
+                geom.condim = 3
                 geom.friction = [1.5, 0.01, 0.001]
                 geom.solref = [0.005, 1.0]  # stiffer than the default so a grip sinks in < 1 mm
                 geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]

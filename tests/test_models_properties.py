@@ -118,6 +118,5 @@ def test_numpy_fast_path_matches_the_torch_module(kind: str) -> None:
     with torch.no_grad():
         reference = model.bases(state, language, alpha).numpy()
     for i in range(8):
-        gamma, beta = decoder.film_terms(language[i].numpy())
-        fast = decoder.bases(state[i].numpy(), decoder.effective_alpha(float(alpha[i])), gamma, beta)
+        fast = decoder.bases(state[i].numpy(), decoder.condition(language[i].numpy(), float(alpha[i])))
         np.testing.assert_allclose(fast, reference[i], atol=2e-5)

@@ -162,7 +162,6 @@ def test_cli_train_parse_gate_eval(dataset_dir: Path, lilac_run: Path, tmp_path:
     assert [g["alpha"] for g in gates] == [0.0, 1.0] and gates[0]["gate"] == "learned"
     assert main(["eval", "latent", "--run", str(lilac_run), "--data", str(dataset_dir)]) == 0
     assert 0.0 <= json.loads(capsys.readouterr().out)["controllability"] <= 1.0
-    assert main(["eval"]) == 2
 
 
 def test_cli_bad_input_exits_two_and_writes_nothing(dataset_dir: Path, lilac_run: Path, tmp_path: Path, episodes) -> None:

@@ -138,7 +138,16 @@ def _numpy(tensor: torch.Tensor) -> np.ndarray:
 
 
 class NumpyLatentDecoder:
-    """The latent-action network's basis path in numpy, single sample (see `models.networks`)."""
+    """The latent-action network's basis path in numpy, single sample (see `models.networks`).
+
+    Per utterance (`condition`) the FiLM and gate terms are folded into the basis head's first
+    layer W1, b1. With u = unit(E(s)), h' = gamma * (alpha u + unit(h0)) + beta, so
+
+        W1 h' + b1 = (W1 diag(gamma alpha)) u + (W1 (gamma * unit(h0) + beta) + b1) = W1' u + b1',
+
+    and a step costs the state encoder, one matrix-vector product per layer and Gram-Schmidt. With
+    alpha = 0 the basis itself is fixed per utterance (`Conditioned.fixed_basis`).
+    """
 
     def __init__(self, model: LatentActionModel) -> None:
         context = model.context
@@ -151,7 +160,7 @@ class NumpyLatentDecoder:
         self._film = context.film
 
     def film_terms(self, language: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(gamma, beta) for one embedding (L,): computed once per utterance."""
+        """(gamma, beta) for one embedding (L,)."""
         if self._film is None:
             return np.ones_like(self.no_context_unit), np.zeros_like(self.no_context_unit)
         with torch.no_grad():
@@ -159,20 +168,36 @@ class NumpyLatentDecoder:
         half = out.shape[-1] // 2
         return (1.0 + out[:half]).astype(np.float32), out[half:].astype(np.float32)
 
-    def effective_alpha(self, alpha: float) -> float:
-        """alpha as the model uses it (fixed to 1 for LILA and no-language)."""
-        return float(alpha) if self.kind == "lilac" else 1.0
+    def condition(self, language: np.ndarray, alpha: float) -> Conditioned:
+        """The per-utterance terms for an embedding (L,) and a gate value (LILA/no-language use 1)."""
+        alpha = float(alpha) if self.kind == "lilac" else 1.0
+        gamma, beta = self.film_terms(language)
+        offset = gamma * self.no_context_unit + beta
+        if alpha == 0.0:
+            return Conditioned(alpha, None, None, self._head(offset, self.b1_w, self.b1_b))
+        first_weight = np.ascontiguousarray(self.b1_w * (gamma * np.float32(alpha))[None, :])
+        first_bias = (self.b1_w @ offset + self.b1_b).astype(np.float32)
+        return Conditioned(alpha, first_weight, first_bias, None)
 
-    def bases(self, state_normalised: np.ndarray | None, alpha: float, gamma: np.ndarray, beta: np.ndarray) -> np.ndarray:
-        """Orthonormal (n, d) bases, normalised units; `state_normalised` is unused when alpha = 0."""
-        fused = self.no_context_unit
-        if alpha != 0.0:
-            hidden = np.maximum(self.e1_w @ state_normalised.astype(np.float32) + self.e1_b, 0.0)
-            encoded = self.e2_w @ hidden + self.e2_b
-            fused = np.float32(alpha) * (encoded / max(float(np.linalg.norm(encoded)), UNIT_EPS)) + fused
-        fused = gamma * fused + beta
-        raw = (self.b2_w @ np.maximum(self.b1_w @ fused + self.b1_b, 0.0) + self.b2_b).reshape(self.latent_dim, self.action_dim)
-        return gram_schmidt(raw)
+    def _head(self, features: np.ndarray, first_weight: np.ndarray, first_bias: np.ndarray) -> np.ndarray:
+        hidden = first_weight @ features
+        hidden += first_bias
+        np.maximum(hidden, 0.0, out=hidden)
+        raw = self.b2_w @ hidden
+        raw += self.b2_b
+        return gram_schmidt(raw.reshape(self.latent_dim, self.action_dim))
+
+    def bases(self, state_normalised: np.ndarray, conditioned: Conditioned) -> np.ndarray:
+        """Orthonormal (n, d) bases in normalised units for one normalised state (D,)."""
+        if conditioned.fixed_basis is not None:
+            return conditioned.fixed_basis
+        hidden = self.e1_w @ state_normalised
+        hidden += self.e1_b
+        np.maximum(hidden, 0.0, out=hidden)
+        encoded = self.e2_w @ hidden
+        encoded += self.e2_b
+        encoded /= max(float(np.sqrt(encoded @ encoded)), UNIT_EPS)
+        return self._head(encoded, conditioned.first_weight, conditioned.first_bias)  # type: ignore[arg-type]
 
 
 def gram_schmidt(raw: np.ndarray) -> np.ndarray:
@@ -182,16 +207,18 @@ def gram_schmidt(raw: np.ndarray) -> np.ndarray:
         for _ in range(2):
             for b in rows:
                 v = v - np.dot(v, b) * b
-        rows.append(v / max(float(np.linalg.norm(v)), UNIT_EPS))
+        rows.append(v / max(float(np.sqrt(v @ v)), UNIT_EPS))
     return np.stack(rows)
 
 
 @dataclass(frozen=True)
-class _Conditioning:
+class Conditioned:
+    """Per-utterance terms of `NumpyLatentDecoder`: folded first layer, or the fixed basis (alpha = 0)."""
+
     alpha: float
-    gamma: np.ndarray
-    beta: np.ndarray
-    fixed_basis_raw: np.ndarray | None  # set when the basis is state-independent
+    first_weight: np.ndarray | None
+    first_bias: np.ndarray | None
+    fixed_basis: np.ndarray | None
 
 
 class _LanguageRuntime:
@@ -251,39 +278,41 @@ class LatentActionRuntime(_LanguageRuntime):
         assert isinstance(run.model, LatentActionModel)
         self.model: LatentActionModel = run.model
         self.decoder = NumpyLatentDecoder(run.model)
-        self._conditioning: dict[tuple[str | None, float], _Conditioning] = {}
+        self._conditioning: dict[tuple[str | None, float], tuple[Conditioned, np.ndarray | None]] = {}
 
-    def conditioning(self, parse: ParseResult | None) -> _Conditioning:
-        """The per-utterance terms (cached by (exemplar, alpha))."""
+    def conditioning(self, parse: ParseResult | None) -> tuple[Conditioned, np.ndarray | None]:
+        """(per-utterance decoder terms, raw-unit fixed basis or None), cached by (exemplar, alpha)."""
         if self.kind == "nolang":
-            language, alpha = np.zeros(self.index.embeddings.shape[1], dtype=np.float32), 1.0
             key: tuple[str | None, float] = (None, 1.0)
         else:
-            language, alpha = self.language_of(parse)
-            key = (parse.exemplar, alpha)  # type: ignore[union-attr]
+            if parse is None or not parse.accepted:
+                raise ValueError("a language-conditioned model needs an accepted ParseResult; parse an instruction first")
+            key = (parse.exemplar, float(parse.alpha))  # type: ignore[arg-type]
         cached = self._conditioning.get(key)
-        if cached is not None:
-            return cached
-        gamma, beta = self.decoder.film_terms(language)
-        alpha = self.decoder.effective_alpha(alpha)
-        fixed = self.decoder.bases(None, 0.0, gamma, beta) * self.action_scale if alpha == 0.0 else None
-        cached = _Conditioning(alpha, gamma, beta, fixed)
-        self._conditioning[key] = cached
+        if cached is None:
+            if self.kind == "nolang":
+                language, alpha = np.zeros(self.index.embeddings.shape[1], dtype=np.float32), 1.0
+            else:
+                language, alpha = self.language_of(parse)
+            conditioned = self.decoder.condition(language, alpha)
+            fixed = conditioned.fixed_basis * self.action_scale if conditioned.fixed_basis is not None else None
+            cached = (conditioned, fixed)
+            self._conditioning[key] = cached
         return cached
 
     def basis_normalised_state(self, state_normalised: np.ndarray, parse: ParseResult | None) -> np.ndarray:
-        """(2, d) raw-unit basis from an already normalised state (the decode fast path)."""
-        terms = self.conditioning(parse)
-        if terms.fixed_basis_raw is not None:
-            return terms.fixed_basis_raw
-        return self.decoder.bases(state_normalised, terms.alpha, terms.gamma, terms.beta) * self.action_scale
+        """(2, d) raw-unit basis from an already normalised state (D,) float32 (the decode fast path)."""
+        conditioned, fixed = self.conditioning(parse)
+        if fixed is not None:
+            return fixed
+        return self.decoder.bases(state_normalised, conditioned) * self.action_scale
 
     def basis(self, observation: Observation, parse: ParseResult | None) -> np.ndarray:
         """(2, d) basis in raw action units per control step: action = basis.T @ z."""
-        terms = self.conditioning(parse)
-        if terms.fixed_basis_raw is not None:
-            return terms.fixed_basis_raw
-        return self.decoder.bases(self.normalised_state(observation), terms.alpha, terms.gamma, terms.beta) * self.action_scale
+        conditioned, fixed = self.conditioning(parse)
+        if fixed is not None:
+            return fixed
+        return self.decoder.bases(self.normalised_state(observation), conditioned) * self.action_scale
 
     def decode(self, observation: Observation, parse: ParseResult | None, z: np.ndarray) -> np.ndarray:
         """(d,) action for joystick z in [-1, 1]^2: basis.T @ z."""

@@ -134,5 +134,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "correction_accepted_share": round(float(np.mean([runtime.parse(t).accepted for t in novel])), 3),
         "gate": runtime.gate.name,
         "torch_threads": torch.get_num_threads(),
+        "load_average": [round(x, 2) for x in os.getloadavg()],
         "targets": {"train_seconds": 120, "decode_p99_us": 100, "correction_p95_ms": 30},
     }

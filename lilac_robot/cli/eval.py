@@ -2,7 +2,7 @@
 
 The positional `target` chooses what to evaluate. `latent` (the model's figures: reconstruction,
 controllability, consistency, scaling) is the only one for now; without a target the evaluation
-harness runs (`lilac eval --runs ... --methods ...`), which lands with the evaluation layer.
+harness runs (`lilac eval --runs ... --methods ...`, see `cli/_harness.py`).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
+from lilac_robot.cli._harness import add_harness_arguments, run_harness
 from lilac_robot.errors import UserInputError
 
 TARGETS = ("latent",)
@@ -21,14 +22,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("target", nargs="?", choices=TARGETS, help="latent: model quality of --run on --data (default: the evaluation harness)")
     parser.add_argument("--run", type=Path, help="latent: run directory (lilac train --out)")
     parser.add_argument("--data", type=Path, help="latent: dataset folder")
-    parser.add_argument("--seed", type=int, default=0, help="latent: seed of the utterance draws and random directions")
+    parser.add_argument("--seed", type=int, default=0, help="latent: seed of the utterance draws and random directions; harness: first scene seed")
+    add_harness_arguments(parser)
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     if args.target == "latent":
         return _latent(args)
-    raise UserInputError("the evaluation harness is not available yet; run 'lilac eval latent --run R --data PATH' for a model's held-out quality")
+    return run_harness(args)
 
 
 def _latent(args: argparse.Namespace) -> int:

@@ -2,9 +2,12 @@
 
 All comparisons happen in a *weighted twist space*: a twist (vx, vy, vz in m/s; wx, wy, wz in
 rad/s, base frame) is scaled by W = diag(1, 1, 1, c, c, c) with c = `angular_weight_m_per_rad`, so
-1 rad/s of rotation counts as much as c m/s of translation. With the default c = 0.1 m/rad,
-turning at 0.5 rad/s weighs like moving at 5 cm/s, which is how far a gripper finger 10 cm from the
-wrist moves.
+1 rad/s of rotation counts as much as c m/s of translation. The default c = 0.3 m/rad is the
+lever arm of the hand plus a held object (a banana's tip or a cup's rim sits 0.1-0.3 m from the
+wrist axis), so an orientation error counts like the displacement it causes where collisions
+happen. With c = 0.1 m/rad the oracle, driving end-effector modes, lowered the banana into the
+basket with a few degrees of yaw error left (the z motion always looked like more progress) and
+the hand struck the basket wall; with 0.3 it aligns first. The same c serves every method.
 
 Joystick choice
     Given the controller's basis B (2, 6) (twist = B^T z) and the wanted twist w, the user picks
@@ -27,7 +30,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-DEFAULT_ANGULAR_WEIGHT_M_PER_RAD = 0.1
+DEFAULT_ANGULAR_WEIGHT_M_PER_RAD = 0.3
 _EPS = 1e-12
 
 

@@ -143,7 +143,7 @@ class SimulatedUser:
         if planner is None:
             from lilac_robot.data.expert import ScriptedExpert  # the world's expert loads MuJoCo helpers
 
-            planner = ScriptedExpert(task)
+            planner = ScriptedExpert(task, control_rate_hz)
         self.expert: Planner = planner
         self._candidates = {intent: correction_twist_base(intent) for intent in CORRECTION_IDS}
 
@@ -176,8 +176,11 @@ class SimulatedUser:
     def close(self) -> None:
         """Nothing to release (the `InputSource` protocol)."""
 
+    def _note(self, time_s: float, text: str) -> None:
+        self.events.append((round(time_s, 2), text))
+
     def _say(self, time_s: float, text: str, description: str) -> None:
-        self.events.append((time_s, f'{description}: "{text}"'))
+        self._note(time_s, f'{description}: "{text}"')
 
     def _phrase(self, intent: str) -> str:
         options = self.vocabulary.phrasings[intent]
@@ -229,7 +232,7 @@ class SimulatedUser:
         if self.traits.gripper_button and wants_closed != self._gripper_closed:
             gripper_toggle = True
             self._gripper_closed = wants_closed
-            self.events.append((t, "closed the gripper" if wants_closed else "opened the gripper"))
+            self._note(t, "closed the gripper" if wants_closed else "opened the gripper")
 
         # Corrections.
         if self.traits.correction_end is not None and utterance is None and self._instruction is not None:
@@ -288,7 +291,7 @@ class SimulatedUser:
             return False, None
         self.correction_active = False
         self._stuck_s = 0.0
-        self.events.append((t, f"ended the correction ({self._correction_intent}: {reason})"))
+        self._note(t, f"ended the correction ({self._correction_intent}: {reason})")
         if self.traits.correction_end == "repeat-instruction":
             assert self._instruction is not None
             self._say(t, self._instruction, "repeated the instruction")
@@ -329,6 +332,6 @@ class SimulatedUser:
 
     def _press_cycle(self, t: float) -> bool:
         self.mode_switches += 1
-        self.events.append((t, "switched the end-effector mode"))
+        self._note(t, "switched the end-effector mode")
         return True
 

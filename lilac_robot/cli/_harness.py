@@ -1,0 +1,89 @@
+"""The evaluation-harness part of `lilac eval` (arguments and handler; registered by `cli/eval.py`).
+
+    lilac eval --runs DIR... --methods lilac,lila,endeff,nolang,imitation --tasks all --episodes N
+               --users oracle|population [--condition nominal|shifted|ambiguous] [--vocab FILE]
+               [--workers K] [--seed S] --out DIR
+
+Everything is validated before any episode runs or anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from lilac_robot.cli._common import parse_tasks, require_seed
+from lilac_robot.errors import UserInputError
+
+ALL_METHODS = ("lilac", "lila", "endeff", "nolang", "imitation")
+ALL_CONDITIONS = ("nominal", "shifted", "ambiguous")
+
+
+def add_harness_arguments(parser: argparse.ArgumentParser) -> None:
+    """The harness options (used when `lilac eval` is given no target)."""
+    group = parser.add_argument_group("evaluation harness (no target)")
+    group.add_argument("--runs", type=Path, nargs="+", default=[], metavar="DIR",
+                       help="run folders from lilac train (or folders holding them), one per model kind used")
+    group.add_argument("--methods", default=",".join(ALL_METHODS), help=f"comma-separated, from {','.join(ALL_METHODS)} (default: all)")
+    group.add_argument("--tasks", default="all", help="'all' or comma-separated task ids")
+    group.add_argument("--episodes", type=int, default=20, help="episodes per method, task and condition (default 20)")
+    group.add_argument("--users", default="oracle", help="oracle (noise-free) or population (5 imperfect users, round-robin)")
+    group.add_argument("--condition", default="all", help="nominal, shifted, ambiguous, a comma list, or all (default)")
+    group.add_argument("--vocab", type=Path, help="evaluation vocabulary JSON (default: lilac_robot/users/vocabulary.json)")
+    group.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel episode processes (default: up to 2)")
+    group.add_argument("--out", type=Path, help="new output folder for results.json, report.md, figures, episodes.jsonl")
+
+
+def _choices(value: str, allowed: tuple[str, ...], option: str) -> tuple[str, ...]:
+    if value.strip() == "all":
+        return allowed
+    chosen = tuple(dict.fromkeys(v.strip() for v in value.split(",") if v.strip()))
+    unknown = [v for v in chosen if v not in allowed]
+    if unknown or not chosen:
+        raise UserInputError(f"--{option}: unknown value {unknown[0] if unknown else value!r}; choose from {', '.join(allowed)}")
+    return chosen
+
+
+def build_config(args: argparse.Namespace):
+    """Validate the harness arguments into an `EvaluationConfig` (raises `UserInputError`)."""
+    from lilac_robot.evaluation.harness import EvaluationConfig, resolve_method_runs
+    from lilac_robot.users.profiles import USER_GROUPS
+    from lilac_robot.users.vocabulary import load_vocabulary, require_ambiguous
+
+    if args.out is None:
+        raise UserInputError("lilac eval needs --out DIR for the results (or a target such as 'latent')")
+    if args.out.exists():
+        raise UserInputError(f"{args.out} already exists; choose a new --out folder or remove it first")
+    methods = _choices(args.methods, ALL_METHODS, "methods")
+    tasks = parse_tasks(args.tasks)
+    conditions = _choices(args.condition, ALL_CONDITIONS, "condition")
+    if args.users not in USER_GROUPS:
+        raise UserInputError(f"--users must be one of {', '.join(USER_GROUPS)}, got {args.users!r}")
+    if args.episodes < 1:
+        raise UserInputError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.workers < 1:
+        raise UserInputError(f"--workers must be at least 1, got {args.workers}")
+    require_seed(args.seed)
+    vocabulary = load_vocabulary(args.vocab)
+    if "ambiguous" in conditions:
+        require_ambiguous(vocabulary, tasks, args.vocab)
+    run_dirs = resolve_method_runs(args.runs, methods)
+    return EvaluationConfig(methods=methods, tasks=tasks, conditions=conditions, users=args.users, episodes=args.episodes,
+                            run_dirs=run_dirs, vocabulary_path=args.vocab, workers=args.workers, seed=args.seed)
+
+
+def run_harness(args: argparse.Namespace) -> int:
+    """`lilac eval` without a target: run the evaluation and print where the results went."""
+    from lilac_robot.evaluation.harness import run_evaluation
+
+    config = build_config(args)
+    results = run_evaluation(config, args.out)
+    for condition, body in results["conditions"].items():
+        for method, summary in body["methods"].items():
+            low, high = summary["success_ci"]
+            print(json.dumps({"condition": condition, "method": method, "success_rate": summary["success_rate"],
+                              "success_ci": [round(low, 3), round(high, 3)], "input_jerk": summary["input_jerk"]}))
+    print(f"results: {args.out / 'results.json'}  report: {args.out / 'report.md'}")
+    return 0

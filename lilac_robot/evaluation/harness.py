@@ -1,0 +1,185 @@
+"""The evaluation harness behind `lilac eval`: run the episode grid, write the results folder.
+
+Output folder (written as a whole through `io.atomic_directory`):
+
+    episodes.jsonl          one `EpisodeRecord` per line, in plan order
+    results.json            `aggregate.build_results` (documented there)
+    report.md               tables per condition, method and task, linking the figures
+    trajectories_<condition>.png, bars_<condition>.png     (`evaluation.figures`)
+
+Episodes run in `workers` freshly spawned processes (each loading the models once), also when
+`workers` is 1: a process that has imported other libraries (the CLI's, a test runner's) can differ
+in the last floating-point bits, and physics amplifies such bits, so episodes always run in the same
+kind of process. Every episode is seeded by its `EpisodeSpec`, so the results do not depend on the
+number of workers or on scheduling. Ctrl-C stops the workers, writes the folder
+from the episodes that finished (with `settings.interrupted = true`) and re-raises.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from lilac_robot.errors import UserInputError
+from lilac_robot.evaluation.aggregate import build_results
+from lilac_robot.evaluation.plan import EpisodeSpec, plan_episodes
+from lilac_robot.evaluation.records import EpisodeRecord
+from lilac_robot.io import atomic_directory, write_json_atomic, write_text_atomic
+
+MODEL_METHODS: tuple[str, ...] = ("lilac", "lila", "nolang", "imitation")
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """Everything `run_evaluation` needs; `run_dirs` maps each model method to its run folder."""
+
+    methods: tuple[str, ...]
+    tasks: tuple[str, ...]
+    conditions: tuple[str, ...]
+    users: str
+    episodes: int
+    run_dirs: Mapping[str, Path]
+    vocabulary_path: Path | None = None
+    workers: int = 1
+    seed: int = 0
+
+    def settings(self) -> dict:
+        """The JSON-able description of this evaluation stored in results.json."""
+        return {
+            "methods": list(self.methods), "tasks": list(self.tasks), "conditions": list(self.conditions),
+            "users": self.users, "episodes_per_cell": self.episodes, "seed": self.seed, "workers": self.workers,
+            "runs": {method: str(path) for method, path in sorted(self.run_dirs.items())},
+            "vocabulary": str(self.vocabulary_path) if self.vocabulary_path else "default (lilac_robot/users/vocabulary.json)",
+        }
+
+
+def resolve_method_runs(runs: Sequence[Path], methods: Sequence[str]) -> dict[str, Path]:
+    """Map each model method in `methods` to the run among `runs` (or their sub-folders) of that kind.
+
+    A run folder is one with config.json (its kind is the model kind it was trained as); a folder
+    without one is searched one level down (e.g. runs/ holding runs/lilac, runs/lila, ...).
+    """
+    from lilac_robot.models.runs import CONFIG_FILE, read_config
+
+    found: dict[str, Path] = {}
+    for run in runs:
+        run = Path(run)
+        if not run.is_dir():
+            raise UserInputError(f"--runs {run} is not a folder; give run folders written by lilac train")
+        candidates = [run] if (run / CONFIG_FILE).is_file() else sorted(p for p in run.iterdir() if (p / CONFIG_FILE).is_file())
+        for candidate in candidates:
+            kind = str(read_config(candidate).get("model", {}).get("kind"))
+            if kind in found and found[kind] != candidate:
+                raise UserInputError(f"both {found[kind]} and {candidate} hold a {kind} model; pass only one run per model kind")
+            found[kind] = candidate
+    missing = [m for m in methods if m in MODEL_METHODS and m not in found]
+    if missing:
+        raise UserInputError(f"no run among --runs holds a {missing[0]} model; train one with lilac train --model {missing[0]} and pass its folder")
+    return {m: found[m] for m in methods if m in MODEL_METHODS}
+
+
+# -- worker processes ----------------------------------------------------------------------------
+_RUNNER = None
+
+
+def _initialise_worker(run_dirs: Mapping[str, Path], vocabulary_path: Path | None) -> None:
+    global _RUNNER
+    import torch
+
+    from lilac_robot.evaluation.runner import EpisodeRunner
+    from lilac_robot.users.vocabulary import load_vocabulary
+
+    torch.set_num_threads(1)  # one core per worker: processes, not threads, share the machine
+    _RUNNER = EpisodeRunner(run_dirs, load_vocabulary(vocabulary_path))
+
+
+def _run_in_worker(indexed_spec: tuple[int, EpisodeSpec]) -> tuple[int, dict]:
+    index, spec = indexed_spec
+    assert _RUNNER is not None
+    return index, _RUNNER.run(spec).to_json()
+
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Spawned workers start with one BLAS/OpenMP thread: threaded reductions vary in summation
+    order with load, and one core per worker is the plan anyway. The parent's setting is restored."""
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update({name: "1" for name in THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def run_episodes(config: EvaluationConfig, specs: Sequence[EpisodeSpec], progress: bool = True) -> tuple[list[EpisodeRecord], bool]:
+    """Run `specs`, returning (records of the finished episodes in plan order, interrupted?)."""
+    results: dict[int, dict] = {}
+    bar = tqdm(total=len(specs), desc="episodes", unit="ep", disable=not progress)
+    interrupted = False
+    work = list(enumerate(specs))
+    try:
+        context = multiprocessing.get_context("spawn")
+        with _single_threaded_children(), context.Pool(config.workers, initializer=_initialise_worker,
+                                                       initargs=(dict(config.run_dirs), config.vocabulary_path)) as pool:
+            try:
+                for index, record in pool.imap_unordered(_run_in_worker, work):
+                    results[index] = record
+                    bar.update()
+            except KeyboardInterrupt:
+                pool.terminate()
+                raise
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    return [EpisodeRecord.from_json(results[i]) for i in sorted(results)], interrupted
+
+
+def write_outputs(directory: Path, records: Sequence[EpisodeRecord], settings: dict) -> dict:
+    """Write episodes.jsonl, results.json, figures and report.md into `directory`; return the results."""
+    from lilac_robot.evaluation.figures import plot_method_bars, plot_trajectories
+    from lilac_robot.evaluation.report import render_report
+
+    results = build_results(records, settings)
+    write_text_atomic(directory / "episodes.jsonl", "".join(json.dumps(r.to_json()) + "\n" for r in records))
+    write_json_atomic(directory / "results.json", results)
+    figures = []
+    for condition, body in results["conditions"].items():
+        of_condition = [r for r in records if r.condition == condition]
+        trajectories, bars = f"trajectories_{condition}.png", f"bars_{condition}.png"
+        plot_trajectories(of_condition, directory / trajectories, f"{condition}: end-effector paths (dashed: correction in force)")
+        plot_method_bars(body["methods"], directory / bars, f"{condition} ({settings.get('users', '')})")
+        figures += [trajectories, bars]
+    write_text_atomic(directory / "report.md", render_report(results, figures))
+    return results
+
+
+def run_evaluation(config: EvaluationConfig, out_dir: Path, *, progress: bool = True) -> dict:
+    """Plan, run and write one evaluation (see the module docstring); returns results.json's object."""
+    specs = plan_episodes(config.methods, config.tasks, config.conditions, config.users, config.episodes, config.seed)
+    with atomic_directory(Path(out_dir), replace=False) as tmp:
+        started = time.perf_counter()
+        records, interrupted = run_episodes(config, specs, progress)
+        settings = config.settings() | {
+            "interrupted": interrupted, "episodes_run": len(records), "episodes_planned": len(specs),
+            "wall_time_s": round(time.perf_counter() - started, 1),
+        }
+        results = write_outputs(tmp, records, settings)
+    if interrupted:
+        raise KeyboardInterrupt
+    return results

@@ -1,0 +1,98 @@
+"""Run one evaluation episode: a simulated user drives a controller through the real session loop.
+
+    World(seed, condition) -> SimRobot(task) -> SafetyFilter      (the robot, as in `lilac teleop`)
+    SimulatedUser (InputSource) -> teleop.session.run_session -> controller -> robot
+
+The episode ends when the task's physical success check passes, when the task reports a terminal
+failure, or at the task's time limit (failure cause "timeout"). The user only emits `UserInput`s;
+the runner only observes (task status, TCP path, what the user said) to fill the `EpisodeRecord`.
+
+`EpisodeRunner` keeps one controller per method (models are loaded once per process) and resets
+it for every episode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from lilac_robot.control.base import Controller
+from lilac_robot.evaluation.metrics import input_jerk, path_length
+from lilac_robot.evaluation.plan import EpisodeSpec
+from lilac_robot.evaluation.records import EpisodeRecord
+from lilac_robot.robot.safety import SafetyFilter
+from lilac_robot.robot.sim import SimRobot
+from lilac_robot.teleop.factory import build_controller
+from lilac_robot.teleop.session import StepInfo, run_session
+from lilac_robot.users.profiles import profile_for_episode
+from lilac_robot.users.simulated import SimulatedUser
+from lilac_robot.users.vocabulary import Vocabulary
+from lilac_robot.world.scene import World
+
+DEFAULT_CONTROL_RATE_HZ = 10.0
+TIMEOUT_CAUSE = "timeout"
+
+
+class EpisodeRunner:
+    """Runs `EpisodeSpec`s; `run_dirs` maps a method needing a model to its run directory."""
+
+    def __init__(self, run_dirs: Mapping[str, Path], vocabulary: Vocabulary, control_rate_hz: float = DEFAULT_CONTROL_RATE_HZ):
+        self.run_dirs = dict(run_dirs)
+        self.vocabulary = vocabulary
+        self.control_rate_hz = control_rate_hz
+        self._controllers: dict[str, Controller] = {}
+
+    def controller(self, method: str) -> Controller:
+        """The method's controller, built (and its model loaded) on first use."""
+        if method not in self._controllers:
+            self._controllers[method] = build_controller(method, self.run_dirs.get(method))
+        return self._controllers[method]
+
+    def run(self, spec: EpisodeSpec, *, on_step=None) -> EpisodeRecord:
+        """Run one episode; `on_step(StepInfo, user)` is called after every step (videos, narration)."""
+        world = World(spec.seed, spec.world_condition)
+        backend = SimRobot(world, control_rate_hz=self.control_rate_hz, task=spec.task)
+        robot = SafetyFilter(backend)
+        observation = robot.reset(spec.seed)
+        controller = self.controller(spec.method)
+        controller.reset(observation)
+        profile = profile_for_episode(spec.users, spec.episode_index)
+        user = SimulatedUser(spec.task, spec.method, profile, self.vocabulary, spec.user_seed, self.control_rate_hz,
+                             ambiguous=spec.condition == "ambiguous")
+        user.reset(observation)
+
+        z_sent: list[np.ndarray] = []
+        path = [np.asarray(observation.ee_position_base, dtype=float)]
+        correcting = [False]
+
+        def record_step(info: StepInfo) -> None:
+            z_sent.append(np.asarray(info.user_input.z, dtype=float))
+            path.append(np.asarray(info.next_observation.ee_position_base, dtype=float))
+            correcting.append(user.correction_active)
+            if on_step is not None:
+                on_step(info, user)
+
+        def finished(_observation) -> str | None:
+            status = backend.task_status
+            if status.success:
+                return "success"
+            return status.failure_cause
+
+        task = backend.task
+        max_steps = int(round(task.time_limit_s * self.control_rate_hz))
+        result = run_session(robot, controller, user, max_steps=max_steps, until=finished, on_step=record_step)
+        robot.close()
+        status = backend.task_status
+        success = bool(status.success)
+        cause = None if success else (status.failure_cause or (TIMEOUT_CAUSE if result.outcome == "max-steps" else result.outcome))
+        positions = np.asarray(path)
+        return EpisodeRecord(
+            method=spec.method, task=spec.task, condition=spec.condition, user=profile.name, seed=spec.seed,
+            success=success, failure_cause=cause, time_s=result.steps / self.control_rate_hz,
+            corrections=user.corrections, mode_switches=user.mode_switches,
+            input_jerk=input_jerk(np.asarray(z_sent).reshape(-1, 2), self.control_rate_hz),
+            path_length_m=path_length(positions), ee_path_base=positions,
+            correction_active=np.asarray(correcting, dtype=bool), events=list(user.events),
+        )

@@ -9,12 +9,15 @@ Nominal ranges (uniform; yaw relative to the object's own x axis, see `objects.p
 
 | object            | x (m)         | y (m)          | yaw (deg)  |
 | ----------------- | ------------- | -------------- | ---------- |
-| banana            | 0.33 .. 0.43  | 0.00 .. 0.08   | -40 .. 40  |
-| basket            | 0.46 .. 0.54  | 0.29 .. 0.35   | -15 .. 15  |
+| banana            | 0.33 .. 0.43  | 0.02 .. 0.09   | -40 .. 40  |
+| basket            | 0.46 .. 0.54  | 0.31 .. 0.36   | -15 .. 15  |
 | pedestal (+ bowl) | 0.60 .. 0.66  | 0.00 .. 0.08   | 0          |
-| cup (+ marbles)   | 0.35 .. 0.42  | -0.14 .. -0.09 | 0          |
+| cup (+ marbles)   | 0.35 .. 0.42  | -0.18 .. -0.13 | 0          |
 | mug               | 0.58 .. 0.64  | -0.16 .. -0.11 | -30 .. 30  |
-| tray              | 0.46 .. 0.54  | -0.40 .. -0.35 | -10 .. 10  |
+| tray              | 0.46 .. 0.54  | -0.43 .. -0.39 | -10 .. 10  |
+
+The nominal ranges keep the open hand (0.2 m long across its closing direction) clear of tall
+neighbours while it grasps: every object taller than the banana lies > 0.11 m from it.
 
 `shifted` moves every object's centre 0.05 .. 0.10 m outside its nominal x or y range (one axis,
 side and distance drawn per object) to test generalisation beyond the training distribution.
@@ -40,12 +43,12 @@ PLACED_OBJECTS: Final[tuple[str, ...]] = ("banana", "basket", "pedestal", "cup",
 
 # name -> ((x_lo, x_hi), (y_lo, y_hi), (yaw_lo_deg, yaw_hi_deg))
 NOMINAL_RANGES: Final[dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]]] = {
-    "banana": ((0.33, 0.43), (0.00, 0.08), (-40.0, 40.0)),
-    "basket": ((0.46, 0.54), (0.29, 0.35), (-15.0, 15.0)),
+    "banana": ((0.33, 0.43), (0.02, 0.09), (-40.0, 40.0)),
+    "basket": ((0.46, 0.54), (0.31, 0.36), (-15.0, 15.0)),
     "pedestal": ((0.60, 0.66), (0.00, 0.08), (0.0, 0.0)),
-    "cup": ((0.35, 0.42), (-0.14, -0.09), (0.0, 0.0)),
+    "cup": ((0.35, 0.42), (-0.18, -0.13), (0.0, 0.0)),
     "mug": ((0.58, 0.64), (-0.16, -0.11), (-30.0, 30.0)),
-    "tray": ((0.46, 0.54), (-0.40, -0.35), (-10.0, 10.0)),
+    "tray": ((0.46, 0.54), (-0.43, -0.39), (-10.0, 10.0)),
 }
 SHIFT_RANGE_M: Final[tuple[float, float]] = (0.05, 0.10)
 MIN_GAP_M: Final[float] = 0.02

@@ -1,0 +1,82 @@
+"""The scripted expert on the real simulation: solves each task, and recovers when driven badly.
+
+The full 50-seed acceptance table is `lilac world expert --task all --seeds 50`; these tests run
+a small sample so the suite stays fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lilac_robot.data.expert import ScriptedExpert, rollout
+from lilac_robot.intents import TASK_IDS
+from lilac_robot.robot.sim import SimRobot
+from lilac_robot.world.scene import World
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    return World(0)
+
+
+@pytest.mark.parametrize("task_id", TASK_IDS)
+def test_expert_solves_each_task_on_two_seeds(world: World, task_id: str) -> None:
+    robot = SimRobot(world, task=task_id)
+    for seed in (11, 12):
+        result = rollout(robot, task_id, seed)
+        assert result.success, f"{task_id} seed {seed}: {result.failure_cause}"
+
+
+@pytest.mark.parametrize("task_id", ["pick-banana", "pour-cereal"])
+def test_expert_still_succeeds_when_its_commands_are_executed_badly(world: World, task_id: str) -> None:
+    """A driver that follows the expert's twist at half speed, with noise and lost steps."""
+    rng = np.random.default_rng(0)
+    robot = SimRobot(world, task=task_id)
+    observation = robot.reset(4)
+    expert = ScriptedExpert(task_id)
+    expert.reset(observation)
+    status = robot.task_status
+    for _ in range(int(robot.task.time_limit_s * robot.control_rate_hz) + 1):
+        command = expert.act(observation)
+        twist = 0.5 * command.twist_base + rng.normal(0.0, 0.01, 6)
+        if rng.random() < 0.2:
+            twist = np.zeros(6)
+        robot.command(twist, command.gripper)
+        observation = robot.observe()
+        status = robot.task_status
+        if status.done:
+            break
+    assert status.success, status.failure_cause
+
+
+def test_expert_regrasps_after_the_object_is_knocked_out_of_the_hand(world: World) -> None:
+    robot = SimRobot(world, task="pick-banana")
+    observation = robot.reset(6)
+    expert = ScriptedExpert("pick-banana")
+    expert.reset(observation)
+    phases = []
+    released = False
+    for _ in range(300):
+        command = expert.act(observation)
+        phases.append(expert.phase)
+        gripper = command.gripper
+        if expert.phase == "transport" and not released:
+            released = True
+            gripper = 0.0  # the driver opens the hand mid-transport: the banana falls
+            for _ in range(15):
+                robot.command(np.zeros(6), gripper)
+            observation = robot.observe()
+            continue
+        robot.command(command.twist_base, gripper)
+        observation = robot.observe()
+        if robot.task.status.success:
+            break
+    after = phases[phases.index("transport") + 1 :]
+    assert "approach" in after or "descend" in after  # went back for the banana
+    assert expert.phase in ("retreat", "done", "release")
+
+
+def test_unknown_task_is_rejected() -> None:
+    with pytest.raises(ValueError):
+        ScriptedExpert("juggle")

@@ -176,6 +176,8 @@ class SafetyFilter:
     def __init__(self, robot: Robot, limits: SafetyLimits | None = None, *, clock: Callable[[], float] = time.monotonic) -> None:
         self._robot = robot
         self.limits = limits if limits is not None else SafetyLimits()
+        self._workspace_lower_base = self.limits.workspace_lower_base
+        self._workspace_upper_base = self.limits.workspace_upper_base
         self._clock = clock
         self._lock = threading.RLock()
         self._counters = SafetyCounters()
@@ -268,8 +270,8 @@ class SafetyFilter:
             self._counters.speed_clipped += 1
         position = np.asarray(self._robot.observe().ee_position_base, dtype=float)
         period_s = 1.0 / self._robot.control_rate_hz
-        lowest = np.minimum(0.0, (self.limits.workspace_lower_base - position) / period_s)
-        highest = np.maximum(0.0, (self.limits.workspace_upper_base - position) / period_s)
+        lowest = np.minimum(0.0, (self._workspace_lower_base - position) / period_s)
+        highest = np.maximum(0.0, (self._workspace_upper_base - position) / period_s)
         inside = np.clip(linear, lowest, highest)
         if np.any(inside != linear):
             self._counters.workspace_clipped += 1

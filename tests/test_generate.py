@@ -38,6 +38,8 @@ def test_plan_deals_every_correction_and_in_between_ones_only_to_tasks_that_hold
     assert {task for task, i in dealt if i == "lower-bowl"} == {"pick-cereal"}
     assert {task for task, i in dealt if i == "tilt-cup"} == {"pour-coffee"}
     assert "lower-bowl" not in GenerationPlan(tasks=("pick-banana",)).correction_intents()
+    for intent in CORRECTION_IDS:
+        assert {task for task, i in dealt if i == intent} == set(plan.tasks), f"{intent} starts from every task's states"
 
 
 def test_small_plan_writes_a_task_demo_and_every_correction(small_dataset):

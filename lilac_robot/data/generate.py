@@ -5,7 +5,7 @@ The work is split into jobs, one per task demonstration. A job
 1. lays out a fresh scene (`World.reset(scene_seed)`), lets `ScriptedExpert(task)` drive the arm
    through `SafetyFilter(SimRobot)` at 10 Hz until it is done (or `max_task_steps`), snapshotting
    the full physics state (`World.get_state`) before every command; a demonstration that fails is
-   retried on a new scene up to `max_attempts` times, and kept flagged if none succeeds;
+   retried on a new scene (`max_attempts` scenes in all), and kept flagged if none succeeds;
 2. then, for each correction assigned to it, restores a snapshot sampled uniformly among the steps
    where that correction may start (`corrections.can_start`: any step for a pure correction, a
    step holding the bowl / the cup for `lower-bowl` / `tilt-cup`) and records 1-2 s of the
@@ -59,7 +59,7 @@ class GenerationPlan:
     seed: int = 0
     control_rate_hz: float = 10.0
     max_task_steps: int = 900
-    max_attempts: int = 3
+    max_attempts: int = 2
 
     def correction_intents(self) -> tuple[str, ...]:
         """The pure corrections, plus each in-between one whose source task is planned."""
@@ -78,14 +78,21 @@ class DemoJob:
 
 
 def plan_jobs(plan: GenerationPlan) -> list[DemoJob]:
-    """Jobs in plan order (task-major), corrections dealt round-robin over eligible demonstrations."""
+    """Jobs in plan order (task-major), corrections dealt round-robin over eligible demonstrations.
+
+    Demonstrations are dealt interleaved across tasks and the deal continues across intents (the
+    next intent starts where the last one stopped), so every intent starts from every task's states
+    whenever it has at least as many corrections as there are tasks."""
     demos = [(task, TASK_IDS.index(task), d) for task in plan.tasks for d in range(plan.demos_per_task)]
     assigned: list[list[str]] = [[] for _ in demos]
+    dealt = 0
     for intent in plan.correction_intents():
         sources = IN_BETWEEN_SOURCE_TASKS.get(intent, plan.tasks)
-        eligible = [i for i, (task, _, _) in enumerate(demos) if task in sources]
-        for k in range(plan.corrections_per_intent):
-            assigned[eligible[k % len(eligible)]].append(intent)
+        # Interleaved (demo 0 of every task, then demo 1, ...) so each intent visits every task.
+        eligible = sorted((i for i, (task, _, _) in enumerate(demos) if task in sources), key=lambda i: (demos[i][2], i))
+        for _ in range(plan.corrections_per_intent):
+            assigned[eligible[dealt % len(eligible)]].append(intent)
+            dealt += 1
     return [DemoJob(task, ti, d, tuple(c)) for (task, ti, d), c in zip(demos, assigned, strict=True)]
 
 

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only; never opens a window
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from lilac_robot.data.episode import Episode  # noqa: E402
 from lilac_robot.intents import INTENT_IDS  # noqa: E402
@@ -17,9 +18,10 @@ from lilac_robot.io import atomic_path  # noqa: E402
 
 
 def gripper_closing_steps(episode: Episode) -> np.ndarray:
-    """Steps at which the gripper command switches from open to closed (including step 0 if closed)."""
+    """Steps at which the gripper command switches from open to closed (an episode that starts
+    closed, like a correction while holding, has no closing at step 0)."""
     closed = episode.gripper_command > 0.5
-    return np.flatnonzero(closed & ~np.concatenate([[False], closed[:-1]]))
+    return np.flatnonzero(closed[1:] & ~closed[:-1]) + 1
 
 
 def plot_tcp_paths(episodes: Sequence[Episode], out_path: Path, *, title: str = "") -> None:
@@ -30,22 +32,20 @@ def plot_tcp_paths(episodes: Sequence[Episode], out_path: Path, *, title: str = 
     intents = sorted({e.intent for e in episodes}, key=lambda i: INTENT_IDS.index(i) if i in INTENT_IDS else len(INTENT_IDS))
     palette = plt.get_cmap("tab10" if len(intents) <= 10 else "tab20")
     colour_of = {intent: palette(i) for i, intent in enumerate(intents)}
-    labelled: set[str] = set()
     for episode in episodes:
         path = episode.ee_position
-        label = None if episode.intent in labelled else episode.intent
-        labelled.add(episode.intent)
-        axes.plot(path[:, 0], path[:, 1], path[:, 2], color=colour_of[episode.intent], linewidth=0.8, alpha=0.8, label=label)
+        axes.plot(path[:, 0], path[:, 1], path[:, 2], color=colour_of[episode.intent], linewidth=0.8, alpha=0.8)
         axes.scatter(*path[0], color="white", edgecolors=colour_of[episode.intent], s=10)
         closings = gripper_closing_steps(episode)
         if closings.size:
             axes.scatter(path[closings, 0], path[closings, 1], path[closings, 2], color="black", s=14, marker="o")
-    axes.scatter([], [], [], color="black", s=14, label="gripper closes")
     axes.set_xlabel("x forward (m)")
     axes.set_ylabel("y left (m)")
     axes.set_zlabel("z up (m)")
     axes.set_title(title or f"TCP paths of {len(episodes)} episodes (base frame)")
-    axes.legend(loc="upper left", fontsize=7, ncol=2)
+    handles = [Line2D([], [], color=colour_of[intent], label=intent) for intent in intents]  # in intent order
+    handles.append(Line2D([], [], color="black", marker="o", linestyle="", markersize=4, label="gripper closes"))
+    axes.legend(handles=handles, loc="upper left", fontsize=7, ncol=2)
     figure.tight_layout()
     with atomic_path(Path(out_path)) as tmp:
         figure.savefig(tmp, format="png")

@@ -63,6 +63,7 @@ def test_teleop_end_to_end_with_a_virtual_pad_writes_log_and_video_and_replays(t
     assert code == 0
     session = read_session_log(tmp_path / "s.jsonl")
     assert session.end["outcome"] == "done" and "time limit" in session.end["reason"]
+    assert session.end["task"] == {"task_id": "pick-banana", "success": False, "failure_cause": None}  # the default task, unfinished
     assert len(session.steps) == 10 and session.steps[0]["input"]["z"] == [0.0, 1.0]
     moved_x = session.steps[-1]["observation"]["ee_position_base"][0] - session.steps[0]["observation"]["ee_position_base"][0]
     assert 0.06 < moved_x < 0.11  # 0.9 s between the first and last logged observation at 0.1 m/s

@@ -64,14 +64,16 @@ def _run(args: argparse.Namespace) -> int:
                 controller="endeff", run=None, robot="sim", host=None, input_device=args.input, gamepad_config=args.gamepad_config,
                 task=task, seed=seed, control_rate_hz=args.rate, linear_speed_mps=args.linear_speed,
                 angular_speed_radps=args.angular_speed, log_path=log_path, max_seconds=args.max_seconds,
-                headless=args.headless, language_console=False,
+                headless=args.headless, language_console=False, end_on_task=intent == task,
             )  # fmt: skip
             recorder = EpisodeRecorder()
-            result = LiveSession(options, on_step=recorder.record).run()
+            session = LiveSession(options, on_step=recorder.record)
+            result = session.run()
             if result.outcome not in ("stopped", "done") or not recorder.steps:
                 print(f"lilac record: episode {episode + 1} not saved ({result.reason}); {saved} saved in {args.out}", file=sys.stderr)
                 return 130 if result.outcome == "interrupted" else 1
-            path = writer.write(recorder.episode(utterance, intent, args.rate, seed, {"session_log": str(log_path)}))
+            metadata = {"session_log": str(log_path), "end_reason": result.reason, **session.task_verdict}
+            path = writer.write(recorder.episode(utterance, intent, args.rate, seed, metadata))
             saved += 1
             print(f"lilac record: saved {path} ({len(recorder.steps)} steps, {result.reason})", file=sys.stderr)
     return 0

@@ -28,6 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--video", type=Path, help="also save the scene with the control-space overlay as an .mp4 (simulation)")
     parser.add_argument("--max-seconds", type=float, help="end the session after this many seconds")
     parser.add_argument("--headless", action="store_true", help="no viewer window, even when a display exists")
+    parser.add_argument("--keep-going", action="store_true", help="in simulation, do not end the session when the task succeeds or fails")
     parser.set_defaults(handler=_run)
 
 
@@ -82,7 +83,8 @@ def _run(args: argparse.Namespace) -> int:
         video_path=args.video,
         max_seconds=args.max_seconds,
         headless=args.headless,
+        end_on_task=not args.keep_going,
     )
     result = LiveSession(options).run()
-    print(f"lilac teleop: {result.reason} after {result.steps} steps; log: {log_path}", file=sys.stderr)
+    print(f"lilac teleop: {result.reason} ({result.steps} steps); log: {log_path}", file=sys.stderr)
     return {"robot-fault": 1, "device-lost": 1, "interrupted": 130}.get(result.outcome, 0)

@@ -71,13 +71,14 @@ def build_controller(
 
 
 def build_sim_robot(task: str | None, seed: int, control_rate_hz: float, limits: SafetyLimits | None = None) -> tuple[SafetyFilter, Any]:
-    """A simulated robot in a fresh scene, reset to `seed`, behind a safety filter; and its world."""
+    """A simulated robot in a fresh scene, reset to `seed`, behind a safety filter; and the
+    `SimRobot` backend (its `world`, and its `task_status` when `task` is given)."""
     from lilac_robot.robot.sim import SimRobot
 
     backend = SimRobot(control_rate_hz=control_rate_hz, task=task)
     robot = SafetyFilter(backend, limits)
     robot.reset(seed)
-    return robot, backend.world
+    return robot, backend
 
 
 def build_franka_robot(host: str | None, control_rate_hz: float, limits: SafetyLimits | None = None) -> SafetyFilter:

@@ -23,6 +23,7 @@ from lilac_robot.control.base import ControllerStatus
 from lilac_robot.io import atomic_path
 from lilac_robot.robot.base import Observation
 from lilac_robot.teleop.console import TerminalConsole
+from lilac_robot.teleop.endings import first_ending, task_ending, task_report, time_limit_ending
 from lilac_robot.teleop.factory import build_controller, build_device, build_franka_robot, build_sim_robot
 from lilac_robot.teleop.human import HumanInput
 from lilac_robot.teleop.log import SessionLogWriter
@@ -49,6 +50,8 @@ class SessionOptions:
     max_seconds: float | None = None
     headless: bool = False
     language_console: bool = True
+    end_on_task: bool = True
+    """In simulation, end the session (outcome `done`) once the task succeeds or fails."""
 
 
 class LiveSession:
@@ -58,6 +61,8 @@ class LiveSession:
         self.options = options
         self.extra_on_step = on_step
         self._last_status: ControllerStatus | None = None
+        self.task_verdict: dict[str, Any] = {}
+        """After `run` in simulation with a task: {"success": bool, "failure_cause": str | None}."""
 
     def header(self, limits: Any) -> dict[str, Any]:
         """The log header: everything `lilac replay` needs to rebuild the session."""
@@ -92,9 +97,10 @@ class LiveSession:
             console = TerminalConsole() if o.language_console else None
             if console is not None:
                 stack.callback(console.close)
-            world = None
+            world, backend = None, None
             if o.robot == "sim":
-                robot, world = build_sim_robot(o.task, o.seed, o.control_rate_hz, limits)
+                robot, backend = build_sim_robot(o.task, o.seed, o.control_rate_hz, limits)
+                world = backend.world
             else:
                 robot = build_franka_robot(o.host, o.control_rate_hz, limits)
             stack.callback(robot.close)
@@ -114,15 +120,22 @@ class LiveSession:
                 if self.extra_on_step is not None:
                     self.extra_on_step(info)
 
-            start_time_s = observation.time_s
-            until = None
+            checks = []
+            end_fields = None
+            if backend is not None and backend.task is not None:
+                end_fields = lambda: task_report(backend)  # noqa: E731
+                if o.end_on_task:
+                    checks.append(task_ending(backend))
             if o.max_seconds is not None:
-                limit_s = o.max_seconds
-
-                def until(obs: Observation) -> str | None:
-                    return f"the {limit_s:g} s time limit was reached" if obs.time_s - start_time_s >= limit_s else None
-
-            return run_session(robot, controller, HumanInput(device, console), log=log, on_step=on_step, until=until, pace_wall_clock=True)
+                checks.append(time_limit_ending(observation.time_s, o.max_seconds))
+            result = run_session(
+                robot, controller, HumanInput(device, console), log=log, on_step=on_step, until=first_ending(checks),
+                pace_wall_clock=True, end_fields=end_fields,
+            )  # fmt: skip
+            if end_fields is not None:
+                verdict = end_fields()["task"]
+                self.task_verdict = {"success": verdict["success"], "failure_cause": verdict["failure_cause"]}
+            return result
 
     def _open_displays(self, stack: contextlib.ExitStack, world: Any, controller: Any) -> list[Callable[..., None]]:
         from lilac_robot.teleop.viewer import display_available

@@ -18,7 +18,6 @@ otherwise the simulated backend's own clock advances by dt per command and the l
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import time
 from collections.abc import Callable
@@ -79,12 +78,14 @@ def run_session(
     until: Callable[[Observation], str | None] | None = None,
     on_step: Callable[[StepInfo], None] | None = None,
     pace_wall_clock: bool | None = None,
+    end_fields: Callable[[], dict[str, Any]] | None = None,
 ) -> SessionResult:
     """Run the loop of the module docstring from the robot's current state; see `SessionResult`.
 
     The caller resets robot and controller and closes robot, source and log afterwards; the
     session only stops the robot. `RobotFault`, `InputDeviceLost` and Ctrl-C are caught and become
     the result's outcome; other exceptions (bugs) propagate after the robot has been stopped.
+    `end_fields()` adds entries to the log's end record (e.g. the task's verdict).
     """
     if not isinstance(robot, SafetyFilter):
         raise TypeError("run_session needs the robot wrapped in a SafetyFilter: every command passes through it")
@@ -151,7 +152,8 @@ def run_session(
     if not stopped and outcome != "robot-fault":
         outcome, reason = "robot-fault", f"{reason}; then the robot could not be stopped (see the log)"
     if log is not None:
-        log.write({"type": "end", "outcome": outcome, "reason": reason, "steps": step, "safety": robot.counters.as_dict()})
+        extra = end_fields() if end_fields is not None else {}
+        log.write({"type": "end", "outcome": outcome, "reason": reason, "steps": step, "safety": robot.counters.as_dict(), **extra})
     return SessionResult(outcome=outcome, reason=reason, steps=step, final_observation=observation)
 
 

@@ -1,6 +1,6 @@
 """`lilac bench models`: training time, decode latency (fast path vs the reference way), correction latency.
 
-* train_seconds: `train()` of LILAC with the default settings (150 epochs; `--quick`: 20), everything
+* train_seconds: `train()` of LILAC with the default settings (100 epochs; `--quick`: 20), everything
   `lilac train` does after reading the dataset: embedding, threshold, gate, training, quality.
   Data: the dataset at $LILAC_BENCH_DATA (the default generated dataset, `lilac data generate`),
   else synthetic episodes of the same shape (5 tasks x 10 + corrections); `train_data` says which.

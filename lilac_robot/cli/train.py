@@ -15,7 +15,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--data", required=True, type=Path, help="dataset folder (lilac data generate / import-lila)")
     parser.add_argument("--out", required=True, type=Path, help="new run directory, e.g. runs/lilac")
     parser.add_argument("--action-space", default="ee-delta", choices=("ee-delta", "joint-delta"), help="ee-delta (generated data) or joint-delta (LILA import)")
-    parser.add_argument("--epochs", type=int, default=150)
+    parser.add_argument("--epochs", type=int, default=100)
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--learning-rate", type=float, default=2e-3)
     parser.add_argument("--weight-decay", type=float, default=1e-4)

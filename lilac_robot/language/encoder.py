@@ -68,6 +68,14 @@ class SentenceEncoder:
             return np.zeros((0, self.dim), dtype=np.float32)
         return np.stack([self._cache[t] if t in self._cache else self._encode_one(t) for t in texts])
 
+    def remember(self, texts: Sequence[str], embeddings: np.ndarray) -> None:
+        """Seed the cache with embeddings this same model computed earlier (a run's exemplars)."""
+        with self._lock:
+            for text, row in zip(texts, np.asarray(embeddings, dtype=np.float32)):
+                self._cache.setdefault(text, row)
+            while len(self._cache) > CACHE_SIZE:
+                self._cache.popitem(last=False)
+
     def _encode_one(self, text: str) -> np.ndarray:
         # Only reached when a batch larger than the cache evicted its own rows.
         return np.asarray(self._run([text])[0], dtype=np.float32)

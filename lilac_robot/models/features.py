@@ -39,22 +39,30 @@ def rotation_6d(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.concatenate([column_0, column_1], axis=-1)
 
 
+def _rotation_6d_one(quat_wxyz: np.ndarray) -> tuple[float, ...]:
+    """`rotation_6d` of a single quaternion with scalar arithmetic (the control loop's hot path)."""
+    w, x, y, z = (float(c) for c in quat_wxyz)
+    norm_sq = w * w + x * x + y * y + z * z
+    s = 2.0 / norm_sq  # dividing by |q|^2 normalises the quaternion inside the formula
+    return (
+        1 - s * (y * y + z * z), s * (x * y + w * z), s * (x * z - w * y),
+        s * (x * y - w * z), 1 - s * (x * x + z * z), s * (y * z + w * x),
+    )
+
+
 def state_vector(observation: Observation, object_names: Sequence[str]) -> np.ndarray:
     """The (D,) state of one observation; KeyError naming an object the observation lacks."""
-    objects = []
-    for name in object_names:
-        if name not in observation.object_positions_base:
+    state = np.empty(state_dim(len(object_names)))
+    state[0:7] = observation.joint_positions
+    state[7:10] = observation.ee_position_base
+    state[10:16] = _rotation_6d_one(observation.ee_quat_base)
+    state[16] = observation.gripper_width
+    positions = observation.object_positions_base
+    for i, name in enumerate(object_names):
+        if name not in positions:
             raise KeyError(f"the observation has no position for object {name!r}, which the model's state needs")
-        objects.append(np.asarray(observation.object_positions_base[name], dtype=float).reshape(3))
-    return np.concatenate(
-        [
-            np.asarray(observation.joint_positions, dtype=float).reshape(7),
-            np.asarray(observation.ee_position_base, dtype=float).reshape(3),
-            rotation_6d(observation.ee_quat_base),
-            [float(observation.gripper_width)],
-            *objects,
-        ]
-    )
+        state[PROPRIO_DIM + 3 * i : PROPRIO_DIM + 3 * i + 3] = positions[name]
+    return state
 
 
 def episode_states(episode: Episode, object_names: Sequence[str] | None = None) -> np.ndarray:

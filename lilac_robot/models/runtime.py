@@ -246,6 +246,7 @@ class _LanguageRuntime:
         encoder = encoder or shared_encoder(None if name == DEFAULT_ENCODER else name)
         if encoder.dim != run.model_config.language_dim:
             raise UserInputError(f"the sentence encoder {name} gives {encoder.dim}-D embeddings, the run needs {run.model_config.language_dim}; use the encoder the run was trained with")
+        encoder.remember(run.index.utterances, run.index.embeddings)  # a known exemplar needs no forward pass
         return cls(run, gate_for_run(run, gate, table_path=table_path, prompt_backend=prompt_backend), encoder)
 
     @property

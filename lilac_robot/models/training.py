@@ -57,7 +57,7 @@ class TrainConfig:
 
     model: str = "lilac"
     action_space: str = "ee-delta"
-    epochs: int = 150
+    epochs: int = 100
     batch_size: int = 256
     learning_rate: float = 2e-3
     weight_decay: float = 1e-4

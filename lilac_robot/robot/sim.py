@@ -11,7 +11,10 @@ TCP target is the pose at q_ref advanced by the held twist (v, w) in the base fr
 and mink solves the QP  min_qdot  |J qdot T - e(p*, R*)|^2 + c_post |qdot T - (q_home - q_ref)|^2
 + damping (orientation residual weighted by `ORIENTATION_COST`), subject to joint position limits (reached with gain 0.95) and the FR3's published
 joint velocity limits (`JOINT_SPEED_LIMITS_RAD_S`); the small posture term (c_post) uses the
-redundant DoF to stay near the home pose. Within the period q_ref moves linearly at qdot
+redundant DoF to stay near the home pose. Both limits bound each joint's step separately, so they
+reach DAQP as one box  lo <= qdot T <= hi  (lo, hi the tighter of the two per joint), and the QP
+is assembled from mink's task residuals into buffers allocated once: the same problem as
+`mink.solve_ik` with these tasks and limits, at a fraction of its per-call overhead. Within the period q_ref moves linearly at qdot
 (reference updated every `REFERENCE_SUBSTEPS` substeps) and the joint servos track it with
 velocity feed-forward (see `world/scene.py`). If contact holds the arm back by more than
 `RESYNC_ERROR_RAD` on any joint, q_ref restarts from the measured configuration, so a blocked
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 from typing import Final
 
+import daqp
 import mink
 import numpy as np
 
@@ -81,27 +85,112 @@ class TwistIK:
         self.posture_task.set_target(posture)
         speed_limits = {name: limit for name, limit in zip(ARM_JOINTS, JOINT_SPEED_LIMITS_RAD_S)}
         speed_limits.update({"finger_joint1": 1e-6, "finger_joint2": 1e-6})
-        self.limits = [mink.ConfigurationLimit(model, gain=0.95), mink.VelocityLimit(model, speed_limits)]
+        self.tasks = (self.frame_task, self.posture_task)
+        self.position_limit = mink.ConfigurationLimit(model, gain=0.95)
+        self.limits = [self.position_limit, mink.VelocityLimit(model, speed_limits)]
+        nv = model.nv
+        # The speed limit does not depend on q: its box is computed once.
+        self._speed_lower, self._speed_upper = _step_box(self.limits[1], self.configuration, period_s)
+        self._position_box = _PositionBox(self.position_limit, self.configuration, period_s)
+        self._lower, self._upper = np.empty(nv), np.empty(nv)
+        self.frame_task.set_target(self.configuration.get_transform_frame_to_world(TCP_SITE, "site"))  # to size the buffers
+        rows = sum(len(task.compute_qp_residual(self.configuration)[1]) for task in self.tasks)
+        self._weighted_jacobian, self._weighted_error = np.empty((rows, nv)), np.empty(rows)
+        self._hessian, self._gradient = np.empty((nv, nv)), np.empty(nv)
+        self._no_general_constraints = np.empty((0, nv))
+        self._sense = np.zeros(nv, dtype=np.intc)
 
     def joint_velocities(self, q_ref: np.ndarray, twist_base: np.ndarray) -> np.ndarray:
         """(7,) joint rates (rad/s) that carry the TCP along `twist_base` for one period from q_ref."""
         if not np.any(twist_base):
             return np.zeros(ARM_DOF)
+        self.set_target(q_ref, twist_base)
+        return self.solve()[:ARM_DOF]
+
+    def set_target(self, q_ref: np.ndarray, twist_base: np.ndarray) -> None:
+        """Kinematics at q_ref (one mj_kinematics + mj_comPos) and the TCP target one period ahead."""
         self._q[:ARM_DOF] = q_ref
         self.configuration.update(self._q)
         current = self.configuration.get_transform_frame_to_world(TCP_SITE, "site")
         rotation = mink.SO3.exp(twist_base[3:] * self.period_s) @ current.rotation()
         translation = current.translation() + twist_base[:3] * self.period_s
         self.frame_task.set_target(mink.SE3.from_rotation_and_translation(rotation, translation))
-        velocity = mink.solve_ik(
-            self.configuration,
-            [self.frame_task, self.posture_task],
-            self.period_s,
-            solver="daqp",
-            damping=IK_DAMPING,
-            limits=self.limits,
+
+    def solve(self) -> np.ndarray:
+        """(nv,) joint rates, rad/s: mink's QP for `tasks` and `limits` at the current target.
+
+        With W, e the stacked cost-weighted task Jacobians and errors and mu their
+        Levenberg-Marquardt terms:  min_dq 1/2 dq^T (W^T W + (damping + mu) I) dq - (e^T W) dq
+        subject to the box of both limits; returns dq / T. Raises `mink.NoSolutionFound`.
+        """
+        row, mu = 0, IK_DAMPING
+        for task in self.tasks:
+            jacobian, error, task_mu = task.compute_qp_residual(self.configuration)
+            self._weighted_jacobian[row : row + len(error)] = jacobian
+            self._weighted_error[row : row + len(error)] = error
+            row += len(error)
+            mu += task_mu
+        np.matmul(self._weighted_jacobian.T, self._weighted_jacobian, out=self._hessian)
+        self._hessian.flat[:: self._hessian.shape[0] + 1] += mu
+        np.matmul(self._weighted_error, self._weighted_jacobian, out=self._gradient)
+        np.negative(self._gradient, out=self._gradient)
+        position_lower, position_upper = self._position_box.at(self.configuration.q)
+        np.maximum(position_lower, self._speed_lower, out=self._lower)
+        np.minimum(position_upper, self._speed_upper, out=self._upper)
+        step, _, exitflag, _ = daqp.solve(
+            self._hessian, self._gradient, self._no_general_constraints, self._upper, self._lower, self._sense
         )
-        return np.asarray(velocity[:ARM_DOF])
+        if exitflag <= 0:
+            raise mink.NoSolutionFound("daqp")
+        return step / self.period_s
+
+
+_UNBOUNDED: Final[float] = 1e30  # DAQP's "no bound"
+
+
+def _step_box(limit: mink.Limit, configuration: mink.Configuration, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """A mink limit whose rows bound single joints, G = [P; -P] (hinge/slide joints), as (lo, hi) on dq."""
+    nv = configuration.model.nv
+    constraint = limit.compute_qp_inequalities(configuration, period_s)
+    lower, upper = np.full(nv, -_UNBOUNDED), np.full(nv, _UNBOUNDED)
+    if constraint.inactive:
+        return lower, upper
+    indices = limit.indices
+    n = len(indices)
+    projection = np.eye(nv)[indices]
+    if constraint.G.shape != (2 * n, nv) or not (np.array_equal(constraint.G[:n], projection) and np.array_equal(constraint.G[n:], -projection)):
+        raise ValueError(f"{type(limit).__name__} does not bound single joints as [P; -P]; it cannot be a box")
+    upper[indices] = constraint.h[:n]
+    lower[indices] = -constraint.h[n:]
+    return lower, upper
+
+
+class _PositionBox:
+    """mink's `ConfigurationLimit` as a box on dq, evaluated without building its (G, h) each step.
+
+    For hinge and slide joints (q and dq share indices) the limit is
+    gain (q_min - q) <= dq <= gain (q_max - q) on its `indices`; the constructor checks this
+    against mink's own (G, h) at the current q.
+    """
+
+    def __init__(self, limit: mink.ConfigurationLimit, configuration: mink.Configuration, period_s: float):
+        model = configuration.model
+        if model.nq != model.nv:
+            raise ValueError("the IK model must have only hinge and slide joints (nq == nv)")
+        self._indices = np.asarray(limit.indices)
+        self._gain = limit.gain
+        self._q_min, self._q_max = limit.lower[self._indices], limit.upper[self._indices]
+        self._lower, self._upper = np.full(model.nv, -_UNBOUNDED), np.full(model.nv, _UNBOUNDED)
+        expected = _step_box(limit, configuration, period_s)
+        if not all(np.allclose(mine, theirs, rtol=0, atol=1e-12) for mine, theirs in zip(self.at(configuration.q), expected)):
+            raise ValueError("ConfigurationLimit is not the box gain (q_min - q) <= dq <= gain (q_max - q)")
+
+    def at(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) on dq at configuration q (views of buffers reused on the next call)."""
+        q_limited = q[self._indices]
+        self._lower[self._indices] = self._gain * (self._q_min - q_limited)
+        self._upper[self._indices] = self._gain * (self._q_max - q_limited)
+        return self._lower, self._upper
 
 
 class SimRobot:

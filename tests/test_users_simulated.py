@@ -149,3 +149,10 @@ def test_observed_twist_from_two_observations():
                     ee_position_base=np.array([0.41, 0.0, 0.3]),
                     ee_quat_base=np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)]), gripper_width=0.08)
     np.testing.assert_allclose(observed_twist_base(a, b), [0.1, 0, 0, 0, 0, 1.0], atol=1e-9)
+
+
+def test_no_correction_is_said_for_a_motion_no_correction_can_express():
+    pitch_only = np.array([0.0, 0.0, 0.0, 0.0, 0.4, 0.0])  # wrist pitch: no pure correction names it
+    user = make_user("lilac", FixedPlan(pitch_only))
+    utterances = [user.poll(observation(step), X_AND_Z).utterance for step in range(20)]
+    assert sum(u is not None for u in utterances) == 1 and user.corrections == 0  # only the instruction

@@ -255,12 +255,15 @@ class SimulatedUser:
         return UserInput(z=np.clip(z, -1.0, 1.0), gripper_toggle=gripper_toggle, end_correction=end_correction,
                          cycle_mode=cycle_mode, utterance=utterance)
 
-    def _start_correction(self, t: float, residual_twist: np.ndarray) -> str:
+    def _start_correction(self, t: float, residual_twist: np.ndarray) -> str | None:
+        """Say the correction naming the missing direction, or None if none expresses it."""
         candidates = dict(self._candidates)
         if self.task in POUR_TASKS and self._gripper_closed and TILT_INTENT in self.vocabulary.phrasings:
             tilt = np.concatenate([np.zeros(3), residual_twist[3:5], [0.0]])  # roll/pitch part of the residual
             candidates[TILT_INTENT] = tilt
-        intent, _ = missing_direction(residual_twist, candidates, self.weights)
+        intent, score = missing_direction(residual_twist, candidates, self.weights)
+        if score < self.rules.min_correction_cosine * weighted_norm(residual_twist, self.weights):
+            return None
         spoken_intent = intent
         if self.rng.random() < self.profile.wrong_phrasing_prob:
             others = [i for i in CORRECTION_IDS if i != intent]

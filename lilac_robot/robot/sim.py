@@ -212,10 +212,19 @@ class SimRobot:
         self.substeps = substeps_per_period(self.control_rate_hz)
         self.world = world if world is not None else World()
         self.ik = TwistIK(self.substeps * PHYSICS_DT_S)
+        # The period in servo-reference chunks of REFERENCE_SUBSTEPS (the last may be shorter),
+        # and the time from the period's start to each chunk's end, s.
+        starts = np.arange(0, self.substeps, REFERENCE_SUBSTEPS)
+        self._chunk_substeps = np.diff(np.append(starts, self.substeps)).tolist()
+        self._chunk_ends_s = np.cumsum(self._chunk_substeps) * PHYSICS_DT_S
         self.task_id = task
         self._task = None
         self._q_ref = self.world.arm_joint_positions()
         self._gripper = 0.0
+        model = self.world.model
+        # qpos of every tracked object's free joint, (N, 7) = position (3) + quaternion (4), gathered in one read.
+        starts = [model.joint(f"{name}_free").qposadr[0] for name in TRACKED_OBJECTS]
+        self._object_qpos_index = np.array(starts)[:, None] + np.arange(7)
         self._init_task()
 
     def _init_task(self) -> None:
@@ -251,7 +260,7 @@ class SimRobot:
     def observe(self) -> Observation:
         world = self.world
         position, quat = world.tcp_pose()
-        poses = {name: world.object_pose(name) for name in TRACKED_OBJECTS}
+        poses = world.data.qpos[self._object_qpos_index]  # a copy: the observation does not alias the simulation
         return Observation(
             time_s=world.time_s,
             joint_positions=world.arm_joint_positions(),
@@ -259,8 +268,8 @@ class SimRobot:
             ee_position_base=position,
             ee_quat_base=quat,
             gripper_width=world.gripper_width(),
-            object_positions_base={name: pose[0] for name, pose in poses.items()},
-            object_quats_base={name: pose[1] for name, pose in poses.items()},
+            object_positions_base={name: poses[i, :3] for i, name in enumerate(TRACKED_OBJECTS)},
+            object_quats_base={name: poses[i, 3:] for i, name in enumerate(TRACKED_OBJECTS)},
         )
 
     def command(self, twist_base: np.ndarray, gripper: float) -> None:
@@ -274,13 +283,11 @@ class SimRobot:
         q_dot = self.ik.joint_velocities(self._q_ref, twist)
         self._gripper = float(gripper)
         world.set_gripper(self._gripper)
-        done = 0
-        while done < self.substeps:
-            chunk = min(REFERENCE_SUBSTEPS, self.substeps - done)
-            self._q_ref = self._q_ref + q_dot * chunk * PHYSICS_DT_S
-            world.set_arm_reference(self._q_ref, q_dot)
+        references = self._q_ref + np.outer(self._chunk_ends_s, q_dot)
+        for reference, chunk in zip(references, self._chunk_substeps):
+            world.set_arm_reference(reference, q_dot)
             world.step(chunk)
-            done += chunk
+        self._q_ref = references[-1]
         if self._task is not None:
             self._task.evaluate(world)
 

@@ -10,7 +10,9 @@ computation a real robot would need, so it is timed separately and subtracted:
     step_ms_excluding_physics = step_ms - physics_ms      (what `step_p50_ms`/`step_p99_ms` report)
 
 The arm is driven with a slowly rotating stick through end-effector control at 10 Hz for
-N steps (300, or 60 with --quick) after 10 warm-up steps.
+N steps (300, or 60 with --quick) after 10 warm-up steps. The machine may be shared, so the
+1/5/15-minute load averages before and after are recorded: p99 on a loaded machine measures the
+scheduler's preemptions as much as the code (run with `nice -n 0` when `uptime` is low).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from lilac_robot.teleop.log import SessionLogWriter, read_session_log
     from lilac_robot.teleop.session import run_session
 
+    load_before = os.getloadavg()
     steps = 60 if getattr(args, "quick", False) else 300
     total = WARMUP_STEPS + steps
     backend = SimRobot(control_rate_hz=10.0)
@@ -98,4 +101,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "rate_achieved_hz_with_physics": result.steps / wall_s,
         "target_step_p99_ms": 1.0,
         "machine": f"{platform.machine()} {os.cpu_count()} cpus, python {platform.python_version()}",
+        "load_average_before": [round(x, 2) for x in load_before],
+        "load_average_after": [round(x, 2) for x in os.getloadavg()],
     }

@@ -20,6 +20,7 @@ Raw-unit basis: B_raw[i, j] = B[i, j] * action_scale[j] (actions are normalised 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -202,13 +203,14 @@ class NumpyLatentDecoder:
 
 def gram_schmidt(raw: np.ndarray) -> np.ndarray:
     """Rows of (n, d) orthonormalised (twice-iterated classical Gram-Schmidt, as `networks.orthonormalize`)."""
-    rows: list[np.ndarray] = []
-    for v in raw:
-        for _ in range(2):
-            for b in rows:
-                v = v - np.dot(v, b) * b
-        rows.append(v / max(float(np.sqrt(v @ v)), UNIT_EPS))
-    return np.stack(rows)
+    out = np.empty_like(raw)
+    for i in range(raw.shape[0]):
+        v = raw[i]
+        for j in range(i):
+            v = v - v.dot(out[j]) * out[j]
+            v -= v.dot(out[j]) * out[j]
+        out[i] = v / max(math.sqrt(v.dot(v)), UNIT_EPS)
+    return out
 
 
 @dataclass(frozen=True)

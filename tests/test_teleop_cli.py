@@ -24,6 +24,7 @@ def _lilac(*args, cwd):
         (["teleop", "--controller", "endeff", "--rate", "500"], "--rate must be in"),
         (["teleop", "--controller", "endeff", "--task", "juggle"], "unknown task id"),
         (["teleop", "--controller", "endeff", "--headless"], "no gamepad found"),
+        (["teleop", "--controller", "endeff", "--speech-model", "whisper-small"], "--speech-model whisper-small is not a folder"),
         (["record", "--task", "pick-banana", "--out", "data", "--episodes", "0"], "--episodes must be at least 1"),
         (["replay", "missing.jsonl"], "no session log at"),
     ],

@@ -28,6 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--video", type=Path, help="also save the scene with the control-space overlay as an .mp4 (simulation)")
     parser.add_argument("--max-seconds", type=float, help="end the session after this many seconds")
     parser.add_argument("--headless", action="store_true", help="no viewer window, even when a display exists")
+    parser.add_argument("--speech-model", type=Path, help="local faster-whisper model folder: speak utterances (push-to-talk on the correction button); needs lilac-robot[speech]")
     parser.add_argument("--keep-going", action="store_true", help="in simulation, do not end the session when the task succeeds or fails")
     parser.set_defaults(handler=_run)
 
@@ -61,6 +62,10 @@ def _run(args: argparse.Namespace) -> int:
         raise UserInputError("--video renders the simulated scene; drop it with --robot franka")
     if args.max_seconds is not None and not args.max_seconds > 0:
         raise UserInputError(f"--max-seconds must be positive, got {args.max_seconds:g}")
+    if args.speech_model is not None:
+        from lilac_robot.teleop.speech import check_speech_model_folder
+
+        check_speech_model_folder(args.speech_model)
     log_path = args.log if args.log is not None else default_log_path("teleop")
     if log_path.exists():
         raise UserInputError(f"the session log {log_path} already exists; choose a new --log path")
@@ -84,6 +89,7 @@ def _run(args: argparse.Namespace) -> int:
         max_seconds=args.max_seconds,
         headless=args.headless,
         end_on_task=not args.keep_going,
+        speech_model=args.speech_model,
     )
     result = LiveSession(options).run()
     print(f"lilac teleop: {result.reason} ({result.steps} steps); log: {log_path}", file=sys.stderr)

@@ -89,3 +89,27 @@ class HumanInput:
         self.device.close()
         if self.console is not None:
             self.console.close()
+
+
+class MergedConsole:
+    """Two consoles as one: the prompt opens `talk` (push-to-talk speech); lines typed into `typed`
+    are taken whenever they arrive, so a person can always type instead of speaking."""
+
+    def __init__(self, talk: Console, typed: Console) -> None:
+        self.talk = talk
+        self.typed = typed
+
+    @property
+    def prompting(self) -> bool:
+        return self.talk.prompting or self.typed.prompting
+
+    def open_prompt(self) -> None:
+        self.talk.open_prompt()
+
+    def take_utterance(self) -> str | None:
+        spoken = self.talk.take_utterance()
+        return spoken if spoken is not None else self.typed.take_utterance()
+
+    def close(self) -> None:
+        self.talk.close()
+        self.typed.close()

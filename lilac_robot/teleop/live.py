@@ -25,7 +25,7 @@ from lilac_robot.robot.base import Observation
 from lilac_robot.teleop.console import TerminalConsole
 from lilac_robot.teleop.endings import first_ending, task_ending, task_report, time_limit_ending
 from lilac_robot.teleop.factory import build_controller, build_device, build_franka_robot, build_sim_robot
-from lilac_robot.teleop.human import HumanInput
+from lilac_robot.teleop.human import Console, HumanInput, MergedConsole
 from lilac_robot.teleop.log import SessionLogWriter
 from lilac_robot.teleop.session import SessionResult, StepInfo, run_session
 
@@ -52,6 +52,8 @@ class SessionOptions:
     language_console: bool = True
     end_on_task: bool = True
     """In simulation, end the session (outcome `done`) once the task succeeds or fails."""
+    speech_model: Path | None = None
+    """A local faster-whisper model folder: utterances may also be spoken (push-to-talk)."""
 
 
 class LiveSession:
@@ -94,9 +96,7 @@ class LiveSession:
             )
             device = build_device(o.input_device, o.gamepad_config)
             stack.callback(device.close)
-            console = TerminalConsole() if o.language_console else None
-            if console is not None:
-                stack.callback(console.close)
+            console = self._open_console(stack)
             world, backend = None, None
             if o.robot == "sim":
                 robot, backend = build_sim_robot(o.task, o.seed, o.control_rate_hz, limits)
@@ -137,6 +137,23 @@ class LiveSession:
                 self.task_verdict = {"success": verdict["success"], "failure_cause": verdict["failure_cause"]}
             return result
 
+    def _open_console(self, stack: contextlib.ExitStack) -> Console | None:
+        """The terminal console, merged with push-to-talk speech when a speech model is given."""
+        o = self.options
+        if not o.language_console:
+            return None
+        if o.speech_model is None:
+            console: Console = TerminalConsole()
+            stack.callback(console.close)
+            return console
+        from lilac_robot.teleop.speech import Microphone, SpeechConsole, load_whisper
+
+        speech = SpeechConsole(load_whisper(o.speech_model))
+        console = MergedConsole(speech, TerminalConsole())
+        stack.callback(console.close)
+        stack.callback(Microphone(speech.feed).close)
+        return console
+
     def _open_displays(self, stack: contextlib.ExitStack, world: Any, controller: Any) -> list[Callable[..., None]]:
         from lilac_robot.teleop.viewer import display_available
 
@@ -155,7 +172,8 @@ class LiveSession:
 
     def _greeting(self) -> str:
         o = self.options
-        first = "type an instruction and press Enter" if o.controller in ("lilac", "lila", "imitation") else "move the stick"
+        say = "press the correction button and speak, or type" if o.speech_model is not None else "type"
+        first = f"{say} an instruction and press Enter" if o.controller in ("lilac", "lila", "imitation") else "move the stick"
         return f"lilac teleop: {o.controller} on {o.robot} ({o.task}, seed {o.seed}) at {o.control_rate_hz:g} Hz; {first}; stop button or Ctrl-C ends"
 
     def _print_status_changes(self, status: ControllerStatus) -> None:

@@ -8,7 +8,9 @@ compensation on the arm (as the real arm's controller provides), the objects of 
 and the grasp-assist welds of `grasp.py`.
 
 Physics: 500 Hz (dt = 0.002 s), implicit-fast integration, pyramidal friction cones, island
-sleeping for bodies at rest. The arm has the MJCF's joint position
+sleeping for bodies at rest (a sleeping island costs nothing until something awake touches it;
+this is what makes the scene cheap, so episodes start with every object at rest, the marbles
+already settled in the cup: `settled_cup_contents`). The arm has the MJCF's joint position
 servos (torque = kp (q_ref - q) - kv q_dot); `set_arm_reference(q_ref, q_dot_ref)` writes
 ctrl = q_ref + (kv / kp) q_dot_ref, which turns the servo into kp (q_ref - q) + kv (q_dot_ref -
 q_dot), so the arm tracks a moving reference without velocity lag. The gripper is the MJCF's
@@ -21,6 +23,7 @@ import copy
 import functools
 import math
 import os
+from dataclasses import dataclass
 from typing import Final
 
 import mujoco
@@ -122,9 +125,8 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
     exclude.bodyname2 = "fr3_link0"
 
 
-def _add_environment(spec: mujoco.MjSpec) -> None:
-    world = spec.worldbody
-    table = world.add_geom()
+def _add_table(spec: mujoco.MjSpec) -> None:
+    table = spec.worldbody.add_geom()
     table.name = "table"
     table.type = mujoco.mjtGeom.mjGEOM_BOX
     table.size = list(TABLE_HALF_SIZE_M)
@@ -132,6 +134,11 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
     table.rgba = [0.95, 0.95, 0.95, 1.0]
     table.contype, table.conaffinity = objects.SCENE_CONTYPE, objects.SCENE_CONAFFINITY
     table.friction = [0.8, 0.005, 0.0001]
+
+
+def _add_environment(spec: mujoco.MjSpec) -> None:
+    world = spec.worldbody
+    _add_table(spec)
     floor = world.add_geom()
     floor.name = "floor"
     floor.type = mujoco.mjtGeom.mjGEOM_PLANE
@@ -155,19 +162,90 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
     spec.visual.global_.offheight = 960
 
 
-@functools.lru_cache(maxsize=1)
-def _compiled_scene() -> mujoco.MjModel:
-    spec = _fr3_spec()
+def _set_physics_options(spec: mujoco.MjSpec) -> None:
+    spec.option.timestep = PHYSICS_DT_S
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     # Bodies at rest sleep (MuJoCo island sleeping) and the solver stops at a 1e-5 relative
     # improvement: together they keep a scene where most objects stand still cheap to step.
     spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.option.tolerance = 1e-5
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled_scene() -> mujoco.MjModel:
+    spec = _fr3_spec()
+    _set_physics_options(spec)
     _add_environment(spec)
     objects.add_all_objects(spec)
     add_grasp_welds(spec, GRASPABLE_OBJECTS)
     return spec.compile()
+
+
+MARBLE_SETTLE_LIMIT_S: Final[float] = 10.0
+
+
+@dataclass(frozen=True)
+class CupContents:
+    """The cup at rest on the table with the marbles settled inside it (cup yaw 0).
+
+    Attributes:
+        cup_z: height of the cup's origin (its bottom) above the table top, m (contact sinks it
+            a fraction of a millimetre).
+        cup_quat: the cup's resting orientation (w, x, y, z).
+        marble_offsets: (NUM_MARBLES, 3) marble centres relative to the cup's origin, m.
+    """
+
+    cup_z: float
+    cup_quat: np.ndarray
+    marble_offsets: np.ndarray
+
+
+@functools.lru_cache(maxsize=1)
+def settled_cup_contents() -> CupContents:
+    """Where the marbles come to rest in the cup: simulated once per process, shared by every seed.
+
+    A model holding only the table, the cup and the marbles (the scene's own geoms, contact
+    parameters and physics options) starts with the marbles in layers of four on a square inside
+    the cup, 1 mm apart, and steps until MuJoCo puts the cup's island to sleep (at most
+    `MARBLE_SETTLE_LIMIT_S`). Starting every episode from this rest state, rather than from the
+    stacked layers, spares each episode the ~5 s the marbles need to settle; since the cup always
+    stands upright with yaw 0 on the flat table top, the state is the same wherever the cup stands.
+    """
+    spec = mujoco.MjSpec()
+    _set_physics_options(spec)
+    _add_table(spec)
+    objects.add_cup(spec)
+    objects.add_marbles(spec)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    cup_adr = model.joint("cup_free").qposadr[0]
+    cup_xy = np.array([TABLE_CENTRE_X_M, 0.0])
+    data.qpos[cup_adr : cup_adr + 3] = [cup_xy[0], cup_xy[1], 0.0]
+    marble_adr = [model.joint(f"{objects.marble_name(i)}_free").qposadr[0] for i in range(objects.NUM_MARBLES)]
+    for adr, position in zip(marble_adr, _stacked_marble_positions(cup_xy)):
+        data.qpos[adr : adr + 3] = position
+    cup_tree = model.body_treeid[model.body("cup").id]
+    for _ in range(int(MARBLE_SETTLE_LIMIT_S / PHYSICS_DT_S)):
+        mujoco.mj_step(model, data)
+        if data.tree_asleep[cup_tree] >= 0:
+            break
+    cup_position = data.qpos[cup_adr : cup_adr + 3]
+    offsets = np.array([data.qpos[adr : adr + 3] - cup_position for adr in marble_adr])
+    return CupContents(float(cup_position[2]), data.qpos[cup_adr + 3 : cup_adr + 7].copy(), offsets)
+
+
+def _stacked_marble_positions(cup_xy: np.ndarray) -> np.ndarray:
+    """(NUM_MARBLES, 3) centres in layers of four on a square inside the cup, 1 mm apart, m."""
+    r = objects.MARBLE_RADIUS_M
+    spacing = 0.85 * (objects.CUP.inner_radius - r - 0.003) / math.sqrt(2.0)
+    corners = spacing * np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    positions = np.empty((objects.NUM_MARBLES, 3))
+    for i in range(objects.NUM_MARBLES):
+        layer, corner = divmod(i, 4)
+        positions[i, :2] = cup_xy + corners[corner]
+        positions[i, 2] = objects.CUP.bottom + r + 0.001 + layer * (2 * r + 0.001)
+    return positions
 
 
 def _fr3_spec() -> mujoco.MjSpec:
@@ -233,7 +311,7 @@ class World:
         self.grasp.release(self.data)
         self.data.qpos[self._arm_qpos] = HOME_JOINT_POSITIONS
         self.data.qpos[self._finger_qpos] = 0.04
-        self._place_objects(np.random.default_rng([seed, 1]))
+        self._place_objects()
         self.set_arm_reference(HOME_JOINT_POSITIONS, np.zeros(7))
         self.set_gripper(0.0)
         mujoco.mj_forward(self.model, self.data)
@@ -243,25 +321,17 @@ class World:
         self.data.qpos[adr : adr + 3] = pos
         self.data.qpos[adr + 3 : adr + 7] = quat
 
-    def _place_objects(self, rng: np.random.Generator) -> None:
+    def _place_objects(self) -> None:
         p = self.layout.placements
-        for name in ("banana", "basket", "pedestal", "cup", "mug", "tray"):
+        for name in ("banana", "basket", "pedestal", "mug", "tray"):
             self._set_free_pose(name, np.array([p[name].x, p[name].y, 0.0]), objects.yaw_quat(p[name].yaw))
         pedestal = p["pedestal"]
         self._set_free_pose("bowl", np.array([pedestal.x, pedestal.y, objects.PEDESTAL_HEIGHT_M]), objects.yaw_quat(0.0))
-        self._place_marbles(rng, np.array([p["cup"].x, p["cup"].y]))
-
-    def _place_marbles(self, rng: np.random.Generator, cup_xy: np.ndarray) -> None:
-        """Layers of four marbles on a square inside the cup, jittered by up to 2 mm."""
-        r = objects.MARBLE_RADIUS_M
-        ring = objects.CUP.inner_radius - r - 0.003
-        spacing = ring / math.sqrt(2.0)
-        corners = np.array([[spacing, spacing], [-spacing, spacing], [-spacing, -spacing], [spacing, -spacing]])
-        for i in range(objects.NUM_MARBLES):
-            layer, corner = divmod(i, 4)
-            xy = cup_xy + corners[corner] * 0.85 + rng.uniform(-0.002, 0.002, 2)
-            z = objects.CUP.bottom + r + 0.001 + layer * (2 * r + 0.001)
-            self._set_free_pose(objects.marble_name(i), np.array([xy[0], xy[1], z]), np.array([1.0, 0.0, 0.0, 0.0]))
+        contents = settled_cup_contents()
+        cup = np.array([p["cup"].x, p["cup"].y, contents.cup_z])
+        self._set_free_pose("cup", cup, contents.cup_quat)
+        for i, offset in enumerate(contents.marble_offsets):
+            self._set_free_pose(objects.marble_name(i), cup + offset, np.array([1.0, 0.0, 0.0, 0.0]))
 
     def step(self, n_substeps: int = 1) -> None:
         """Advance physics by `n_substeps` x 0.002 s, applying the grasp-assist rules every substep."""

@@ -154,3 +154,27 @@ def test_gripper_toggle_and_bad_configuration():
     joint_model.action_space = "joint-delta"
     with pytest.raises(UserInputError, match="ee-delta"):
         LatentActionController(joint_model, "lilac")
+
+
+class CountingTableModel(TableModel):
+    def __init__(self):
+        self.basis_calls = 0
+
+    def basis(self, observation, parse):
+        self.basis_calls += 1
+        return super().basis(observation, parse)
+
+
+def test_the_step_applies_the_control_space_computed_for_the_same_observation():
+    model = CountingTableModel()
+    controller = LatentActionController(model, "lilac")
+    obs = _observation()
+    controller.step(UserInput(utterance="put the banana in the basket"), obs)
+    z = np.array([0.3, -0.7])
+    for _ in range(3):  # as the session loop does: control space for the input source, then the step
+        space = controller.control_space(obs)
+        np.testing.assert_array_equal(controller.step(UserInput(z=z), obs).twist_base, space.twist(z))
+    assert model.basis_calls == 1
+    moved = Observation(0.1, np.zeros(7), np.zeros(7), np.array([0.5, 0.1, 0.3]), np.array([0.0, 1.0, 0.0, 0.0]), 0.08)
+    np.testing.assert_allclose(controller.step(UserInput(z=z), moved).twist_base, model.decode(moved, controller.active_parse, z) * MODEL_RATE_HZ)
+    assert model.basis_calls == 2  # a new observation is a new control space

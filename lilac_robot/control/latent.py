@@ -58,9 +58,9 @@ class LatentActionModel(Protocol):
 
     def parse(self, text: str) -> ParseLike: ...
 
-    def basis(self, observation: Observation, parse: ParseLike | None) -> np.ndarray: ...
-
-    def decode(self, observation: Observation, parse: ParseLike | None, z: np.ndarray) -> np.ndarray: ...
+    def basis(self, observation: Observation, parse: ParseLike | None) -> np.ndarray:
+        """(2, d) basis in action units per control step: action = basis.T @ z."""
+        ...
 
 
 def describe_closest(closest: Sequence[Any], limit: int = 3) -> str:
@@ -91,6 +91,9 @@ class LatentActionController:
         """The parse of the utterance given at the latest step (None if that step had none)."""
         self._gripper = GripperToggle()
         self._to_twist = float(model.control_rate_hz)
+        # The session asks for the control space and then steps with the same observation: the
+        # space is computed once per (observation, utterance in force) and the step applies it.
+        self._space_cache: tuple[Observation, ParseLike | None, ControlSpace] | None = None
 
     # -- the utterance lifecycle -------------------------------------------------------------
     def _apply_utterance(self, text: str) -> ParseLike | None:
@@ -127,16 +130,15 @@ class LatentActionController:
         self.stack = []
         self.rejected = None
         self.last_parse = None
+        self._space_cache = None
         self._gripper.reset()
 
     def step(self, user_input: UserInput, observation: Observation) -> Command:
-        """Command z through the space in force, then apply this step's utterance / end-correction."""
+        """Command z through the space in force (exactly `control_space(observation).twist(z)`, the
+        map displays and simulated users see), then apply this step's utterance / end-correction."""
         gripper = self._gripper.update(user_input.gripper_toggle)
-        if self.has_control_space:
-            action = np.asarray(self.model.decode(observation, self.active_parse, np.asarray(user_input.z, dtype=float)), dtype=float)
-            twist_base = action * self._to_twist
-        else:
-            twist_base = np.zeros(TWIST_DIM)
+        space = self.control_space(observation)
+        twist_base = space.twist(user_input.z) if space is not None else np.zeros(TWIST_DIM)
         if user_input.end_correction:
             self._end_correction()
         self.last_parse = None
@@ -145,13 +147,22 @@ class LatentActionController:
         return Command(twist_base=twist_base, gripper=gripper)
 
     def control_space(self, observation: Observation) -> ControlSpace | None:
-        """The (2, 6) twist basis of the utterance in force; None before the first instruction."""
+        """The (2, 6) twist basis of the utterance in force; None before the first instruction.
+
+        basis_twist_base = model.basis(observation, parse) * control_rate_hz (an action is a
+        displacement per control step, a twist is per second).
+        """
         if not self.has_control_space:
             return None
-        basis = np.asarray(self.model.basis(observation, self.active_parse), dtype=float) * self._to_twist
         parse = self.active_parse
+        cached = self._space_cache
+        if cached is not None and cached[0] is observation and cached[1] is parse:
+            return cached[2]
+        basis = np.asarray(self.model.basis(observation, parse), dtype=float) * self._to_twist
         label = "no language" if parse is None else f"{'correction' if len(self.stack) > 1 else 'instruction'}: {parse.utterance}"
-        return ControlSpace(basis_twist_base=basis, label=label)
+        space = ControlSpace(basis_twist_base=basis, label=label)
+        self._space_cache = (observation, parse, space)
+        return space
 
     def status(self) -> ControllerStatus:
         """Instruction, correction, exemplar and alpha in force, and any rejected utterance."""

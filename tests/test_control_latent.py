@@ -176,5 +176,6 @@ def test_the_step_applies_the_control_space_computed_for_the_same_observation():
         np.testing.assert_array_equal(controller.step(UserInput(z=z), obs).twist_base, space.twist(z))
     assert model.basis_calls == 1
     moved = Observation(0.1, np.zeros(7), np.zeros(7), np.array([0.5, 0.1, 0.3]), np.array([0.0, 1.0, 0.0, 0.0]), 0.08)
-    np.testing.assert_allclose(controller.step(UserInput(z=z), moved).twist_base, model.decode(moved, controller.active_parse, z) * MODEL_RATE_HZ)
+    twist = controller.step(UserInput(z=z), moved).twist_base
     assert model.basis_calls == 2  # a new observation is a new control space
+    np.testing.assert_allclose(twist, TableModel.basis(model, moved, controller.active_parse).T @ z * MODEL_RATE_HZ)

@@ -9,10 +9,16 @@ computation a real robot would need, so it is timed separately and subtracted:
     physics_ms       = time inside World.step during that iteration
     step_ms_excluding_physics = step_ms - physics_ms      (what `step_p50_ms`/`step_p99_ms` report)
 
-The arm is driven with a slowly rotating stick through end-effector control at 10 Hz for
-N steps (300, or 60 with --quick) after 10 warm-up steps. The machine may be shared, so the
-1/5/15-minute load averages before and after are recorded: p99 on a loaded machine measures the
-scheduler's preemptions as much as the code (run with `nice -n 0` when `uptime` is low).
+Two controllers are timed, each for N steps (300, or 60 with --quick) after 30 warm-up steps at
+10 Hz with a slowly rotating stick: end-effector control (top-level figures) and LILAC (under
+`lilac`: decode through its numpy runtime). The LILAC model has the default architecture but is
+trained for one epoch on synthetic episodes: decoding costs the same whatever the weights. Its
+instruction is given in the first warm-up step, so the timed steps are steady-state decodes (the
+utterance's own latency is `lilac bench models`' correction latency).
+
+The machine may be shared, so the 1/5/15-minute load averages before and after are recorded: p99
+on a loaded machine measures the scheduler's preemptions as much as the code (run with
+`nice -n 0` when `uptime` is low).
 """
 
 from __future__ import annotations
@@ -27,7 +33,9 @@ from typing import Any
 
 import numpy as np
 
-WARMUP_STEPS = 10
+WARMUP_STEPS = 30
+RATE_HZ = 10.0
+INSTRUCTION = "put the banana in the basket"
 
 
 def _percentiles(values_ms: list[float]) -> dict[str, float]:
@@ -35,20 +43,17 @@ def _percentiles(values_ms: list[float]) -> dict[str, float]:
     return {"p50": float(np.percentile(array, 50)), "p99": float(np.percentile(array, 99)), "max": float(array.max())}
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Time the steps (see the module docstring) and return the JSON result."""
+def _time_steps(controller: Any, steps: int, first_utterance: str | None, tmp: Path) -> dict[str, Any]:
+    """Run `controller` through a session on a fresh simulated arm and summarise the step times."""
     from lilac_robot.control.base import UserInput
-    from lilac_robot.control.endeff import EndEffectorController
     from lilac_robot.robot.safety import SafetyFilter
     from lilac_robot.robot.sim import SimRobot
     from lilac_robot.teleop.input import ScriptedInput
     from lilac_robot.teleop.log import SessionLogWriter, read_session_log
     from lilac_robot.teleop.session import run_session
 
-    load_before = os.getloadavg()
-    steps = 60 if getattr(args, "quick", False) else 300
     total = WARMUP_STEPS + steps
-    backend = SimRobot(control_rate_hz=10.0)
+    backend = SimRobot(control_rate_hz=RATE_HZ)
     robot = SafetyFilter(backend)
     robot.reset(0)
     physics_s: list[float] = []
@@ -62,22 +67,22 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     backend.world.step = timed_world_step  # type: ignore[method-assign]  # bench-only instrumentation
     angles = np.linspace(0.0, 4 * np.pi, total)
     script = [UserInput(z=0.6 * np.array([np.cos(a), np.sin(a)])) for a in angles]
+    script[0] = UserInput(utterance=first_utterance) if first_utterance else script[0]
 
     class _PhysicsMarker(ScriptedInput):
         def poll(self, observation, control_space):  # type: ignore[override]
             physics_s.append(0.0)  # a new step begins
             return super().poll(observation, control_space)
 
-    with tempfile.TemporaryDirectory() as tmp:
-        log_path = Path(tmp) / "bench.jsonl"
-        log = SessionLogWriter(log_path, {"controller": "endeff", "bench": True})
-        controller = EndEffectorController()
-        controller.reset(robot.observe())
-        wall_started = time.perf_counter()
-        result = run_session(robot, controller, _PhysicsMarker(script), log=log, pace_wall_clock=False)
-        wall_s = time.perf_counter() - wall_started
-        log.close()
-        records = read_session_log(log_path).steps
+    log_path = tmp / f"bench-{len(list(tmp.iterdir()))}.jsonl"
+    log = SessionLogWriter(log_path, {"bench": True})
+    controller.reset(robot.observe())
+    wall_started = time.perf_counter()
+    result = run_session(robot, controller, _PhysicsMarker(script), log=log, pace_wall_clock=False)
+    wall_s = time.perf_counter() - wall_started
+    log.close()
+    robot.close()
+    records = read_session_log(log_path).steps
     step_ms = [sum(r["timing_ms"].values()) for r in records][WARMUP_STEPS:]
     physics_ms = [1e3 * p for p in physics_s[: len(records)]][WARMUP_STEPS:]
     control_ms = [s - p for s, p in zip(step_ms, physics_ms)]
@@ -85,9 +90,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     timed = records[WARMUP_STEPS:]
     parts = {name: _percentiles([r["timing_ms"][name] for r in timed])["p50"] for name in ("input", "controller", "observe")}
     parts["safety_filter_and_ik"] = _percentiles([r["timing_ms"]["robot"] - p for r, p in zip(timed, physics_ms)])["p50"]
+    moving = sum(any(r["sent"]["twist_base"]) for r in timed if r["sent"] is not None)
     return {
-        "controller": "endeff",
         "steps_timed": len(control_ms),
+        "steps_moving": moving,
         "outcome": result.outcome,
         "step_p50_ms": control["p50"],
         "step_p99_ms": control["p99"],
@@ -99,6 +105,34 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "p50_ms_by_part": parts,
         "rate_achievable_hz_excluding_physics": 1e3 / control["p99"],
         "rate_achieved_hz_with_physics": result.steps / wall_s,
+    }
+
+
+def _lilac_controller(tmp: Path) -> Any:
+    """A LILAC controller on a default-size model trained for one epoch on synthetic episodes."""
+    from lilac_robot.control.latent import LatentActionController
+    from lilac_robot.models.runtime import LatentActionRuntime
+    from lilac_robot.models.synthetic import synthetic_episodes
+    from lilac_robot.models.training import TrainConfig, train
+
+    run_dir = tmp / "lilac"
+    train(synthetic_episodes(seed=0, per_task=2, per_correction=1, steps=20), TrainConfig(model="lilac", epochs=1), run_dir, progress=False)
+    return LatentActionController(LatentActionRuntime.load(run_dir), "lilac")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Time the steps (see the module docstring) and return the JSON result."""
+    from lilac_robot.control.endeff import EndEffectorController
+
+    load_before = os.getloadavg()
+    steps = 60 if getattr(args, "quick", False) else 300
+    with tempfile.TemporaryDirectory() as tmp:
+        endeff = _time_steps(EndEffectorController(), steps, None, Path(tmp))
+        lilac = _time_steps(_lilac_controller(Path(tmp)), steps, INSTRUCTION, Path(tmp))
+    return {
+        "controller": "endeff",
+        **endeff,
+        "lilac": lilac,
         "target_step_p99_ms": 1.0,
         "machine": f"{platform.machine()} {os.cpu_count()} cpus, python {platform.python_version()}",
         "load_average_before": [round(x, 2) for x in load_before],

@@ -10,6 +10,7 @@ place on close, so it is either complete or absent.
 from __future__ import annotations
 
 import contextlib
+import functools
 import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -23,7 +24,7 @@ from lilac_robot.control.base import ControllerStatus
 from lilac_robot.io import atomic_path
 from lilac_robot.robot.base import Observation
 from lilac_robot.teleop.console import TerminalConsole
-from lilac_robot.teleop.endings import first_ending, task_ending, task_report, time_limit_ending
+from lilac_robot.teleop.endings import EndCheck, first_ending, task_ending, task_report, time_limit_ending
 from lilac_robot.teleop.factory import build_controller, build_device, build_franka_robot, build_sim_robot
 from lilac_robot.teleop.human import Console, HumanInput, MergedConsole
 from lilac_robot.teleop.log import SessionLogWriter
@@ -120,10 +121,10 @@ class LiveSession:
                 if self.extra_on_step is not None:
                     self.extra_on_step(info)
 
-            checks = []
+            checks: list[EndCheck] = []
             end_fields = None
             if backend is not None and backend.task is not None:
-                end_fields = lambda: task_report(backend)  # noqa: E731
+                end_fields = functools.partial(task_report, backend)
                 if o.end_on_task:
                     checks.append(task_ending(backend))
             if o.max_seconds is not None:

@@ -1,43 +1,51 @@
-"""`lilac demo`: render the scene and let the scripted expert solve one task (for now).
+"""`lilac demo [--out DIR]`: generate a little data, train LILAC, watch a simulated user correct it.
 
-Writes a PNG of the scene as the episode ends and prints whether the task succeeded. The full
-demo (a trained LILAC model driven by a simulated user) arrives with the evaluation work.
+With no arguments: uses (or builds) the cached dataset and LILAC model (see
+`lilac_robot.evaluation.demo`), runs one simulated-user episode on pick-banana that includes a
+correction, prints what happened step by step, and writes `lilac-demo/demo.mp4`,
+`lilac-demo/trajectory.png` and `lilac-demo/episode.json`. The output folder is replaced as a
+whole once the new one is complete.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import time
 from pathlib import Path
 
-from lilac_robot.cli._common import require_seed, require_task
-from lilac_robot.errors import UserInputError
 from lilac_robot.io import require_writable_parent
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("demo", help="render the scene, run the expert on a task, write a PNG, print success")
-    parser.add_argument("--task", default="pick-banana", help="task id (default pick-banana)")
-    parser.add_argument("--seed", type=int, default=0, help="scene seed (non-negative)")
-    parser.add_argument("--out", type=Path, default=Path("demo.png"), help="output PNG (default demo.png)")
+    parser = subparsers.add_parser("demo", help="train LILAC on a small generated dataset and narrate one corrected episode")
+    parser.add_argument("--out", type=Path, default=Path("lilac-demo"), help="output folder (default lilac-demo; replaced)")
+    parser.add_argument("--cache", type=Path, help="cache folder for the dataset and model (default: $LILAC_CACHE_DIR/demo or ~/.cache/lilac-robot/demo)")
+    parser.add_argument("--no-video", action="store_true", help="skip rendering the MP4 (faster)")
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    task = require_task(args.task)
-    require_seed(args.seed)
-    if args.out.suffix.lower() != ".png":
-        raise UserInputError(f"--out must name a .png file, got {args.out}")
     require_writable_parent(args.out)
-    from lilac_robot.data.expert import rollout
-    from lilac_robot.robot.sim import SimRobot
-    from lilac_robot.world.render import Renderer, write_png
+    from lilac_robot.evaluation.demo import choose_demo_episode, demo_cache_dir, ensure_dataset, ensure_run, write_demo_outputs
+    from lilac_robot.evaluation.runner import EpisodeRunner
+    from lilac_robot.io import atomic_directory
+    from lilac_robot.users.vocabulary import load_vocabulary
 
-    robot = SimRobot(task=task)
-    result = rollout(robot, task, args.seed)
-    renderer = Renderer(robot.world, width=960, height=720, camera="front")
-    write_png(renderer.render(), args.out)
-    renderer.close()
-    summary = {"task": task, "seed": args.seed, "success": result.success, "failure_cause": result.failure_cause, "sim_time_s": round(result.sim_time_s, 2), "image": str(args.out)}
-    print(json.dumps(summary))
-    return 0 if result.success else 1
+    started = time.perf_counter()
+
+    def say(text: str) -> None:
+        print(f"[{time.perf_counter() - started:5.0f} s] {text}", flush=True)
+
+    cache = args.cache if args.cache is not None else demo_cache_dir()
+    data = ensure_dataset(cache, say)
+    run = ensure_run(cache, data, say)
+    runner = EpisodeRunner({"lilac": run}, load_vocabulary())
+    say("a noise-free simulated user now drives LILAC on pick-banana with a 2-D joystick and language")
+    episode = choose_demo_episode(runner, say, render=not args.no_video)
+    print("\nwhat happened:")
+    for line in episode.narration:
+        print(f"  {line}")
+    with atomic_directory(args.out, replace=True) as tmp:
+        names = write_demo_outputs(tmp, episode)
+    say(f"wrote {', '.join(str(args.out / name) for name in names)}")
+    return 0 if episode.record.success else 1

@@ -51,7 +51,7 @@ class EpisodeRunner:
         return self._controllers[method]
 
     def run(self, spec: EpisodeSpec, *, on_step=None) -> EpisodeRecord:
-        """Run one episode; `on_step(StepInfo, user)` is called after every step (videos, narration)."""
+        """Run one episode; `on_step(StepInfo, user, world)` is called after every step (videos, narration)."""
         world = World(spec.seed, spec.world_condition)
         backend = SimRobot(world, control_rate_hz=self.control_rate_hz, task=spec.task)
         robot = SafetyFilter(backend)
@@ -72,7 +72,7 @@ class EpisodeRunner:
             path.append(np.asarray(info.next_observation.ee_position_base, dtype=float))
             correcting.append(user.correction_active)
             if on_step is not None:
-                on_step(info, user)
+                on_step(info, user, world)
 
         def finished(_observation) -> str | None:
             status = backend.task_status

@@ -31,9 +31,9 @@ class DecisionRules:
         stuck_progress: progress below this counts as "the control space cannot get me there".
         stuck_time_s: how long progress must stay below `stuck_progress` before the user acts
             (says a correction, or ends the correction in force).
-        min_correction_cosine: a correction is said only if the named direction covers the missing
-            motion this well (cosine in the weighted space); nothing is said for a residual no
-            correction can express (e.g. a small wrist pitch).
+        min_correction_mps: a correction is said only if the missing motion along the named
+            direction is at least this fast (weighted); nothing is said for a residual no
+            correction can express (a wrist pitch) or one too small to bother with.
         end_alignment: a correction is no longer needed once the cosine between the wanted twist
             and the correction's direction stays below this ...
         end_time_s: ... for this long.
@@ -47,7 +47,7 @@ class DecisionRules:
     min_want_mps: float = 0.005
     stuck_progress: float = 0.3
     stuck_time_s: float = 0.8
-    min_correction_cosine: float = 0.5
+    min_correction_mps: float = 0.015
     end_alignment: float = 0.2
     end_time_s: float = 0.3
     max_correction_s: float = 5.0

@@ -262,7 +262,7 @@ class SimulatedUser:
             tilt = np.concatenate([np.zeros(3), residual_twist[3:5], [0.0]])  # roll/pitch part of the residual
             candidates[TILT_INTENT] = tilt
         intent, score = missing_direction(residual_twist, candidates, self.weights)
-        if score < self.rules.min_correction_cosine * weighted_norm(residual_twist, self.weights):
+        if score < self.rules.min_correction_mps:
             return None
         spoken_intent = intent
         if self.rng.random() < self.profile.wrong_phrasing_prob:

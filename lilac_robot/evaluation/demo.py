@@ -1,0 +1,200 @@
+"""`lilac demo`: from nothing to one narrated LILAC episode with a correction, in a few minutes.
+
+1. Dataset: a small generated one (3 expert demonstrations per task plus 8 of each
+   correction) cached in `demo_cache_dir()/data`, reused when it is already there.
+2. Model: LILAC trained on it (`DEMO_EPOCHS` epochs), cached in `demo_cache_dir()/run-lilac`.
+3. Episode: the oracle simulated user drives LILAC on `pick-banana` through the real session loop.
+   The user only corrects when the control space cannot take it where it wants, so the demo
+   looks for an episode that shows a correction: it tries nominal and then `shifted` scenes
+   (objects outside the training ranges), seed by seed, and keeps the first episode with a
+   correction that also succeeds, else the first with a correction, among `MAX_ATTEMPTS` tries.
+   If none shows a correction it says so and keeps the first one.
+4. Output folder: `demo.mp4` (what the person would have seen: scene, control-space arrows and
+   the language status), `trajectory.png` (the TCP path, dashed while the correction is in force),
+   `episode.json` (the `EpisodeRecord`).
+
+The cache lives in `$LILAC_CACHE_DIR/demo`, else `$XDG_CACHE_HOME/lilac-robot/demo`, else
+`~/.cache/lilac-robot/demo`. Delete it to start from scratch.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lilac_robot.errors import UserInputError
+from lilac_robot.evaluation.plan import EpisodeSpec
+from lilac_robot.evaluation.records import EpisodeRecord
+
+DEMO_TASK = "pick-banana"
+MAX_ATTEMPTS = 6
+ATTEMPT_ORDER: tuple[tuple[str, int], ...] = tuple((c, s) for c in ("nominal", "shifted") for s in range(MAX_ATTEMPTS // 2))
+DEMO_DEMOS_PER_TASK = 3
+DEMO_CORRECTIONS_PER_INTENT = 8
+DEMO_EPOCHS = 40
+FRAME_SIZE = (480, 360)  # video width, height in pixels
+
+
+def demo_cache_dir() -> Path:
+    """Where the demo keeps its dataset and model (see the module docstring)."""
+    if os.environ.get("LILAC_CACHE_DIR"):
+        return Path(os.environ["LILAC_CACHE_DIR"]) / "demo"
+    base = Path(os.environ["XDG_CACHE_HOME"]) if os.environ.get("XDG_CACHE_HOME") else Path.home() / ".cache"
+    return base / "lilac-robot" / "demo"
+
+
+def ensure_dataset(cache: Path, say: Callable[[str], None], demos_per_task: int = DEMO_DEMOS_PER_TASK,
+                   corrections_per_intent: int = DEMO_CORRECTIONS_PER_INTENT) -> Path:
+    """The cached demo dataset, generated first if it is missing or unreadable."""
+    from lilac_robot.data.dataset import read_episodes
+    from lilac_robot.data.generate import GenerationPlan, generate_dataset
+
+    data = cache / "data"
+    if data.exists():
+        try:
+            episodes = read_episodes(data)
+            say(f"reusing the cached dataset {data} ({len(episodes)} episodes)")
+            return data
+        except UserInputError as error:
+            say(f"the cached dataset is unusable ({error}); generating it again")
+            import shutil
+
+            shutil.rmtree(data)
+    say(f"generating a small dataset: {demos_per_task} expert demonstrations per task and "
+        f"{corrections_per_intent} of each correction -> {data}")
+    plan = GenerationPlan(demos_per_task=demos_per_task, corrections_per_intent=corrections_per_intent)
+    generate_dataset(plan, data, workers=min(2, os.cpu_count() or 1))
+    return data
+
+
+def ensure_run(cache: Path, data: Path, say: Callable[[str], None], epochs: int = DEMO_EPOCHS) -> Path:
+    """The cached LILAC run trained on `data`, trained first if it is missing or incomplete."""
+    from lilac_robot.models.runs import METRICS_FILE
+
+    run = cache / "run-lilac"
+    metrics_path = run / METRICS_FILE
+    if metrics_path.is_file() and json.loads(metrics_path.read_text()).get("status") == "complete":
+        say(f"reusing the cached LILAC model {run}")
+        return run
+    from lilac_robot.data.dataset import read_episodes
+    from lilac_robot.models.training import TrainConfig, train
+
+    say(f"training LILAC on it ({epochs} epochs) -> {run}")
+    metrics = train(read_episodes(data), TrainConfig(model="lilac", epochs=epochs, threads=min(2, os.cpu_count() or 1)),
+                    run, dataset_name=str(data), replace=True)
+    say(f"trained in {metrics['train_seconds']:.0f} s: validation loss {metrics['initial_val_loss']:.4f} -> {metrics['best_val_loss']:.4f}")
+    return run
+
+
+@dataclass
+class DemoEpisode:
+    """An episode the demo ran: its record, rendered frames and narration lines."""
+
+    record: EpisodeRecord
+    frames: list[np.ndarray] = field(default_factory=list)
+    narration: list[str] = field(default_factory=list)
+
+
+def run_narrated_episode(runner, spec: EpisodeSpec, render: bool = True) -> DemoEpisode:
+    """Run `spec` with `runner` (an `EpisodeRunner`), keeping video frames and a plain-words story.
+
+    The story merges what the user did (`SimulatedUser.events`) with what the controller made of
+    it (`Controller.status()`: the exemplar an utterance was matched to, its gate value alpha).
+    """
+    controller = runner.controller(spec.method)
+    frames: list[np.ndarray] = []
+    narration: list[str] = []
+    state = {"renderer": None, "events": 0, "status": None}
+
+    def on_step(info, user, world) -> None:
+        time_s = info.observation.time_s
+        for event_time, text in user.events[state["events"]:]:
+            narration.append(f"{event_time:5.1f} s  the user {text}")
+        state["events"] = len(user.events)
+        status = controller.status()
+        if status != state["status"]:
+            narration.extend(f"{time_s:5.1f} s  {line}" for line in describe_status_change(state["status"], status))
+            state["status"] = status
+        if render:
+            if state["renderer"] is None:
+                from lilac_robot.teleop.display import OverlayRenderer
+
+                state["renderer"] = OverlayRenderer(world.model, world.data, width=FRAME_SIZE[0], height=FRAME_SIZE[1])
+            space = controller.control_space(info.next_observation)
+            frames.append(state["renderer"].render(np.asarray(info.next_observation.ee_position_base), space, status))
+
+    try:
+        record = runner.run(spec, on_step=on_step)
+    finally:
+        if state["renderer"] is not None:
+            state["renderer"].close()
+    outcome = "succeeded" if record.success else f"failed ({record.failure_cause})"
+    narration.append(f"{record.time_s:5.1f} s  the task {outcome}: {record.corrections} correction(s), "
+                     f"path {record.path_length_m:.2f} m")
+    return DemoEpisode(record, frames, narration)
+
+
+def describe_status_change(before, after) -> list[str]:
+    """Plain-words lines for what changed in the controller's status."""
+    lines = []
+    if after.message and (before is None or after.message != before.message) and "not understood" in after.message:
+        lines.append(f"LILAC did not understand that: {after.message}")
+    exemplar_changed = before is None or after.exemplar != before.exemplar or after.correction != before.correction
+    if after.exemplar is not None and exemplar_changed:
+        role = "a correction" if after.correction is not None else "the instruction"
+        kind = {1.0: "needs the scene (alpha 1)", 0.5: "half grounded (alpha 0.5)", 0.0: "needs no scene context (alpha 0)"}
+        alpha = kind.get(after.alpha, f"alpha {after.alpha}")
+        lines.append(f'LILAC took it as {role}, closest training phrase "{after.exemplar}", {alpha}')
+    if before is not None and before.correction is not None and after.correction is None:
+        lines.append("LILAC dropped back to the instruction's control space")
+    return lines
+
+
+def choose_demo_episode(runner, say: Callable[[str], None], attempts=ATTEMPT_ORDER, render: bool = True) -> DemoEpisode:
+    """The first attempted episode with a correction, preferring a successful one (module docstring).
+
+    Attempts run without rendering; the chosen one is run again (episodes are deterministic) with
+    video frames, since offscreen rendering costs more than the physics.
+    """
+    chosen: DemoEpisode | None = None
+    for index, (condition, seed) in enumerate(attempts):
+        spec = EpisodeSpec("lilac", DEMO_TASK, condition, "oracle", seed, seed)
+        episode = run_narrated_episode(runner, spec, render=False)
+        record = episode.record
+        say(f"attempt {index + 1}: {condition} scene, seed {seed}: "
+            f"{'success' if record.success else record.failure_cause}, {record.corrections} correction(s)")
+        if chosen is None or (record.corrections > 0 and chosen.record.corrections == 0):
+            chosen = episode
+        if record.corrections > 0 and record.success:
+            chosen = episode
+            break
+    assert chosen is not None
+    if chosen.record.corrections == 0:
+        say("no attempted episode needed a correction: LILAC's first control space was good enough each time")
+    if not render:
+        return chosen
+    record = chosen.record
+    say(f"rendering the chosen episode ({record.condition} scene, seed {record.seed}) to video")
+    return run_narrated_episode(runner, EpisodeSpec("lilac", DEMO_TASK, record.condition, "oracle", record.seed, record.seed), render=True)
+
+
+def write_demo_outputs(directory: Path, episode: DemoEpisode) -> list[str]:
+    """demo.mp4, trajectory.png and episode.json into `directory`; returns the file names."""
+    from lilac_robot.evaluation.figures import plot_trajectories
+    from lilac_robot.io import write_json_atomic
+    from lilac_robot.world.render import write_mp4
+
+    names = []
+    if episode.frames:
+        write_mp4(episode.frames, directory / "demo.mp4")
+        names.append("demo.mp4")
+    record = episode.record
+    plot_trajectories([record], directory / "trajectory.png",
+                      f"LILAC on {record.task} ({record.condition}, seed {record.seed}): dashed = correction in force")
+    write_json_atomic(directory / "episode.json", record.to_json() | {"narration": episode.narration})
+    return names + ["trajectory.png", "episode.json"]

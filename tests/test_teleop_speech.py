@@ -244,7 +244,7 @@ def test_a_missing_model_or_package_is_one_sentence(tmp_path):
         check_speech_model_folder(tmp_path)
     (tmp_path / "model.bin").write_bytes(b"not a model")
     if importlib.util.find_spec("faster_whisper") is None:  # as here: the optional extra is not installed
-        expected = r"needs the faster-whisper package, which is not installed; install them with pip install 'lilac-robot\[speech\]'"
+        expected = r"needs the faster-whisper package, which is not installed; install the speech extra with pip install 'lilac-robot\[speech\]'"
     else:
         expected = "could not load the faster-whisper model"
     with pytest.raises(UserInputError, match=expected) as error:

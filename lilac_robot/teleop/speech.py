@@ -237,7 +237,7 @@ def resample(samples: np.ndarray, rate_hz: int, target_rate_hz: int) -> np.ndarr
     return np.interp(times_s, np.arange(len(samples)) / rate_hz, samples).astype(np.float32)
 
 
-SPEECH_EXTRA_HINT = "install them with pip install 'lilac-robot[speech]'"
+SPEECH_EXTRA_HINT = "install the speech extra with pip install 'lilac-robot[speech]'"
 
 
 def check_speech_model_folder(path: Path) -> Path:

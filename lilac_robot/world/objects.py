@@ -15,7 +15,7 @@ except the banana, whose frame is at the middle of its central segment on the ta
 | cup      | blue            | 0.07 dia x 0.10 tall (*)                        | 0.10      |
 | mug      | black           | 0.09 dia x 0.10 tall, handle on +y side          | 0.30      |
 | tray     | black           | 0.40 x 0.30 x 0.02                              | 0.60      |
-| marbles  | orange          | 10 spheres 0.016 dia, in the cup                | 0.005 ea. |
+| marbles  | orange          | 8 spheres 0.016 dia, in the cup                 | 0.005 ea. |
 
 (*) the real cup is ~0.08 m across; the simulated one is 0.07 m so the Franka Hand (fingers open
 to 0.08 m) closes around it with a few millimetres to spare on each side.
@@ -40,7 +40,7 @@ import numpy as np
 
 TRACKED_OBJECTS: Final[tuple[str, ...]] = ("banana", "basket", "bowl", "pedestal", "cup", "mug", "tray")
 
-NUM_MARBLES: Final[int] = 10
+NUM_MARBLES: Final[int] = 8
 MARBLE_RADIUS_M: Final[float] = 0.008
 MARBLE_MASS_KG: Final[float] = 0.005
 
@@ -190,10 +190,16 @@ def _free_body(spec: mujoco.MjSpec, name: str) -> mujoco.MjsBody:
 
 
 def _add_container_walls(adder: _GeomAdder, shape: ContainerShape, segments: int, base_z: float = 0.0) -> None:
-    """Bottom disc plus `segments` wall boxes on a ring; neighbouring boxes overlap so nothing slips through."""
+    """Bottom disc plus `segments` wall boxes on a ring.
+
+    Each box is as wide as the polygon its mid-planes form (half width r_mid tan(pi / segments)),
+    so neighbours meet on the mid-line and overlap towards the inside: nothing slips through, the
+    inside is a clean polygon, and outside each box's corners stay behind its neighbours' faces
+    (a finger pressing one face touches that box alone).
+    """
     adder.add(mujoco.mjtGeom.mjGEOM_CYLINDER, (shape.outer_radius, shape.bottom / 2), (0.0, 0.0, base_z + shape.bottom / 2))
     ring_radius = shape.outer_radius - shape.wall / 2
-    half_width = ring_radius * math.tan(math.pi / segments) * 1.15
+    half_width = ring_radius * math.tan(math.pi / segments)
     # Walls start half-way up the bottom disc: they seal against it but never touch the table,
     # which would add four contacts per wall box.
     wall_bottom = base_z + shape.bottom / 2

@@ -45,6 +45,8 @@ GRIPPER_DAMPING_N_S_M: Final[float] = 300.0
 TCP_SITE: Final[str] = "tcp"
 TCP_OFFSET_ON_HAND_M: Final[float] = 0.1034
 GRASPABLE_OBJECTS: Final[tuple[str, ...]] = ("banana", "basket", "bowl", "pedestal", "cup", "mug")
+FINGER_PAD_HALF_SIZE_M: Final[tuple[float, float, float]] = (0.0085, 0.00475, 0.0085)
+FINGER_PAD_CENTRE_M: Final[tuple[float, float, float]] = (0.0, 0.00475, 0.0445)  # finger frame, y towards the other finger's side
 
 HOME_JOINT_POSITIONS: Final[np.ndarray] = np.array([0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4])
 """Franka's "ready" pose (rad): hand pointing straight down with the fingers closing along base y,
@@ -96,6 +98,7 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
     # MJCF's frictionloss would add seven always-active constraint rows for no behavioural change.
     for name in ARM_JOINTS:
         spec.joint(name).frictionloss = 0.0
+    _merge_fingertip_pads(spec)
     for geom in spec.geoms:
         if geom.parent.name in robot_bodies and (geom.contype or geom.conaffinity):
             geom.contype = objects.ROBOT_CONTYPE
@@ -123,6 +126,26 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
     exclude = spec.add_exclude()
     exclude.bodyname1 = "world"
     exclude.bodyname2 = "fr3_link0"
+
+
+def _merge_fingertip_pads(spec: mujoco.MjSpec) -> None:
+    """One box pad per fingertip in place of the MJCF's five pad boxes.
+
+    The MJCF models each pad as four 6 x 6-7 mm studs at the corners of the fingertip plus a plate
+    1.5 mm behind them. The real Franka fingertip is one rubber pad; one box covering the studs'
+    footprint (x +-8.5 mm, z 36..53 mm on the finger) and reaching back to the plate's rear face
+    (y 0..9.5 mm) grips the same way, and makes at most 4 contacts against a flat face where the
+    five boxes made up to 16.
+    """
+    for finger in ("left_finger", "right_finger"):
+        pads = [g for g in spec.geoms if g.parent.name == finger and g.type == mujoco.mjtGeom.mjGEOM_BOX]
+        pad = pads[0]
+        for other in pads[1:]:
+            spec.delete(other)
+        pad.name = f"{finger}_pad"
+        pad.size = list(FINGER_PAD_HALF_SIZE_M)
+        pad.pos = list(FINGER_PAD_CENTRE_M)
+        pad.quat = [1.0, 0.0, 0.0, 0.0]
 
 
 def _add_table(spec: mujoco.MjSpec) -> None:
@@ -206,8 +229,8 @@ def settled_cup_contents() -> CupContents:
     """Where the marbles come to rest in the cup: simulated once per process, shared by every seed.
 
     A model holding only the table, the cup and the marbles (the scene's own geoms, contact
-    parameters and physics options) starts with the marbles in layers of four on a square inside
-    the cup, 1 mm apart, and steps until MuJoCo puts the cup's island to sleep (at most
+    parameters and physics options) starts with the marbles in jittered layers of four inside the
+    cup and steps until MuJoCo puts the cup's island to sleep (at most
     `MARBLE_SETTLE_LIMIT_S`). Starting every episode from this rest state, rather than from the
     stacked layers, spares each episode the ~5 s the marbles need to settle; since the cup always
     stands upright with yaw 0 on the flat table top, the state is the same wherever the cup stands.
@@ -236,14 +259,19 @@ def settled_cup_contents() -> CupContents:
 
 
 def _stacked_marble_positions(cup_xy: np.ndarray) -> np.ndarray:
-    """(NUM_MARBLES, 3) centres in layers of four on a square inside the cup, 1 mm apart, m."""
+    """(NUM_MARBLES, 3) centres in layers of four on a square inside the cup, 1 mm apart, m.
+
+    Each is jittered sideways by up to 2 mm (a fixed generator): exactly stacked spheres would
+    balance on each other, an equilibrium no real handful of marbles finds.
+    """
     r = objects.MARBLE_RADIUS_M
     spacing = 0.85 * (objects.CUP.inner_radius - r - 0.003) / math.sqrt(2.0)
     corners = spacing * np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    jitter = np.random.default_rng(0).uniform(-0.002, 0.002, (objects.NUM_MARBLES, 2))
     positions = np.empty((objects.NUM_MARBLES, 3))
     for i in range(objects.NUM_MARBLES):
         layer, corner = divmod(i, 4)
-        positions[i, :2] = cup_xy + corners[corner]
+        positions[i, :2] = cup_xy + corners[corner] + jitter[i]
         positions[i, 2] = objects.CUP.bottom + r + 0.001 + layer * (2 * r + 0.001)
     return positions
 

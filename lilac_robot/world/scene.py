@@ -325,8 +325,16 @@ class World:
             name: self.model.joint(f"{name}_free").qposadr[0]
             for name in objects.TRACKED_OBJECTS + tuple(objects.marble_name(i) for i in range(objects.NUM_MARBLES))
         }
-        self._robot_body_ids = np.array([self.model.body(n).id for n in ("fr3_link0", *ARM_BODIES)])
-        self._arm_body_ids = np.array([self.model.body(n).id for n in ARM_BODIES if not n.endswith("finger")])
+        tracked_qpos = [self._free_qpos[name] for name in objects.TRACKED_OBJECTS]
+        self._tracked_position_index = np.array(tracked_qpos)[:, None] + np.arange(3)
+        self._free_dof = {name: self.model.jnt_dofadr[self.model.joint(f"{name}_free").id] for name in self._free_qpos}
+        marble_qpos = [self._free_qpos[objects.marble_name(i)] for i in range(objects.NUM_MARBLES)]
+        self._marble_position_index = np.array(marble_qpos)[:, None] + np.arange(3)
+        # Per body: is it the arm or hand (fingers excluded), is it any part of the robot.
+        self._is_arm_body = np.zeros(self.model.nbody, dtype=bool)
+        self._is_arm_body[[self.model.body(n).id for n in ARM_BODIES if not n.endswith("finger")]] = True
+        self._is_robot_body = np.zeros(self.model.nbody, dtype=bool)
+        self._is_robot_body[[self.model.body(n).id for n in ("fr3_link0", *ARM_BODIES)]] = True
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.layout: Layout = sample_layout(seed, condition)
         self.reset(seed, condition)
@@ -431,12 +439,17 @@ class World:
 
     def object_linear_speed(self, name: str) -> float:
         """Speed of an object's body origin, m/s."""
-        adr = self.model.jnt_dofadr[self.model.joint(f"{name}_free").id]
-        return float(np.linalg.norm(self.data.qvel[adr : adr + 3]))
+        adr = self._free_dof[name]
+        vx, vy, vz = self.data.qvel[adr : adr + 3]
+        return math.sqrt(vx * vx + vy * vy + vz * vz)
+
+    def tracked_object_positions(self) -> np.ndarray:
+        """(len(TRACKED_OBJECTS), 3) body origins in `objects.TRACKED_OBJECTS` order, m, base frame (a copy)."""
+        return self.data.qpos[self._tracked_position_index]
 
     def marble_positions(self) -> np.ndarray:
         """(NUM_MARBLES, 3) marble centres, m, base frame."""
-        return np.array([self.data.qpos[self._free_qpos[objects.marble_name(i)] :][:3] for i in range(objects.NUM_MARBLES)])
+        return self.data.qpos[self._marble_position_index]
 
     def body_id(self, name: str) -> int:
         return self._body_ids[name]
@@ -445,11 +458,10 @@ class World:
         """(robot body, other body) for each contact of the arm or hand (fingers excluded) with the scene."""
         if self.data.ncon == 0:
             return []
-        body_of_geom = self.model.geom_bodyid
-        b1 = body_of_geom[self.data.contact.geom1]
-        b2 = body_of_geom[self.data.contact.geom2]
+        bodies = self.model.geom_bodyid[self.data.contact.geom]  # (ncon, 2)
         found = []
-        for robot_body, other in ((b1, b2), (b2, b1)):
-            hits = np.isin(robot_body, self._arm_body_ids) & ~np.isin(other, self._robot_body_ids)
+        for robot_side in (0, 1):
+            robot_body, other = bodies[:, robot_side], bodies[:, 1 - robot_side]
+            hits = self._is_arm_body[robot_body] & ~self._is_robot_body[other]
             found.extend((self.model.body(int(a)).name, self.model.body(int(b)).name) for a, b in zip(robot_body[hits], other[hits]))
         return found

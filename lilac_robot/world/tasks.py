@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Final
 
+import mujoco
 import numpy as np
 
 from lilac_robot.intents import TASK_IDS
@@ -67,19 +68,16 @@ def _to_local(world: World, name: str, point: np.ndarray) -> np.ndarray:
 
 
 def _rotation(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
+    matrix = np.empty(9)
+    mujoco.mju_quat2Mat(matrix, quat)
+    return matrix.reshape(3, 3)
 
 
 def tilt_rad(world: World, name: str) -> float:
-    """Angle between the object's z axis and base +z, rad."""
-    return float(math.acos(np.clip(_rotation(world.object_pose(name)[1])[2, 2], -1.0, 1.0)))
+    """Angle between the object's z axis and base +z, rad: acos(R_zz) = acos(1 - 2 (x^2 + y^2))."""
+    _, x, y, _ = world.object_pose(name)[1]
+    return math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y))))
 
 
 def is_resting(world: World, name: str) -> bool:
@@ -105,8 +103,8 @@ def marbles_inside(world: World, container: str, shape: objects.ContainerShape) 
     """Boolean mask of the marbles whose centres are inside `container`'s walls, below its rim."""
     position, quat = world.object_pose(container)
     local = (world.marble_positions() - position) @ _rotation(quat)
-    radial = np.linalg.norm(local[:, :2], axis=1)
-    return (radial < shape.inner_radius) & (local[:, 2] > 0.0) & (local[:, 2] < shape.height + objects.MARBLE_RADIUS_M)
+    radial_squared = local[:, 0] ** 2 + local[:, 1] ** 2
+    return (radial_squared < shape.inner_radius**2) & (local[:, 2] > 0.0) & (local[:, 2] < shape.height + objects.MARBLE_RADIUS_M)
 
 
 @dataclass(frozen=True)
@@ -158,12 +156,14 @@ class Task:
         self.time_limit_s = spec.time_limit_s
         self.status = TaskStatus(success=False)
         self._start_time_s = 0.0
-        self._start_positions: dict[str, np.ndarray] = {}
+        self._start_positions = np.zeros((len(objects.TRACKED_OBJECTS), 3))  # TRACKED_OBJECTS order
+        self._carried_index = objects.TRACKED_OBJECTS.index(spec.carried)
+        self._uninvolved = np.array([name not in spec.involved for name in objects.TRACKED_OBJECTS])
         self._carried_lifted = False
 
     def reset(self, world: World) -> None:
         self._start_time_s = world.time_s
-        self._start_positions = {name: world.object_pose(name)[0] for name in objects.TRACKED_OBJECTS}
+        self._start_positions = world.tracked_object_positions()
         self._carried_lifted = False
         self.status = TaskStatus(success=False)
 
@@ -181,16 +181,18 @@ class Task:
 
     def _failure_cause(self, world: World) -> str | None:
         carried = self.spec.carried
-        position = world.object_pose(carried)[0]
-        if position[2] > self._start_positions[carried][2] + LIFTED_M:
+        positions = world.tracked_object_positions()
+        height = positions[self._carried_index, 2]
+        lifted_height = self._start_positions[self._carried_index, 2] + LIFTED_M
+        if height > lifted_height:
             self._carried_lifted = True
-        if position[2] < OFF_TABLE_Z_M or (self._carried_lifted and is_resting(world, carried) and position[2] < self._start_positions[carried][2] + LIFTED_M):
+        if height < OFF_TABLE_Z_M or (self._carried_lifted and height < lifted_height and is_resting(world, carried)):
             return "object-dropped"
         if world.arm_contacts():
             return "collision"
-        for name in objects.TRACKED_OBJECTS:
-            if name not in self.spec.involved and np.linalg.norm(world.object_pose(name)[0] - self._start_positions[name]) > PUSHED_M:
-                return "collision"
+        pushed_squared = np.sum((positions[self._uninvolved] - self._start_positions[self._uninvolved]) ** 2, axis=1)
+        if np.any(pushed_squared > PUSHED_M**2):
+            return "collision"
         if self.spec.watches_pedestal and tilt_rad(world, "pedestal") > TOPPLED_RAD:
             return "pedestal-toppled"
         if self.spec.target_container is not None and self._spilled(world):

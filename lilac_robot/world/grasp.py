@@ -34,6 +34,8 @@ class GraspAssist:
         self.weld_ids = np.array([model.equality(weld_name(n)).id for n in object_names])
         self._left_finger = model.body("left_finger").id
         self._right_finger = model.body("right_finger").id
+        self._object_index_of_body = np.full(model.nbody, NO_OBJECT)
+        self._object_index_of_body[self.object_body_ids] = np.arange(len(object_names))
         self.held_index: int = NO_OBJECT
 
     @property
@@ -42,17 +44,20 @@ class GraspAssist:
         return None if self.held_index == NO_OBJECT else self.object_names[self.held_index]
 
     def touching_both_fingers(self, data: mujoco.MjData) -> int:
-        """Index of an object in contact with both fingers, or NO_OBJECT."""
+        """Index of an object in contact with both fingers (the lowest if several), or NO_OBJECT."""
         if data.ncon == 0:
             return NO_OBJECT
-        body_of_geom = self.model.geom_bodyid
-        b1 = body_of_geom[data.contact.geom1]
-        b2 = body_of_geom[data.contact.geom2]
-        for index, body in enumerate(self.object_body_ids):
-            left = np.any(((b1 == body) & (b2 == self._left_finger)) | ((b2 == body) & (b1 == self._left_finger)))
-            if left and np.any(((b1 == body) & (b2 == self._right_finger)) | ((b2 == body) & (b1 == self._right_finger))):
-                return index
-        return NO_OBJECT
+        bodies = self.model.geom_bodyid[data.contact.geom]  # (ncon, 2)
+        touched = self._object_index_of_body[bodies]  # graspable object index per side, or NO_OBJECT
+        left = np.concatenate([touched[bodies[:, 1] == self._left_finger, 0], touched[bodies[:, 0] == self._left_finger, 1]])
+        right = np.concatenate([touched[bodies[:, 1] == self._right_finger, 0], touched[bodies[:, 0] == self._right_finger, 1]])
+        # One slot per object plus a last one that collects NO_OBJECT (index -1).
+        on_left = np.zeros(len(self.object_names) + 1, dtype=bool)
+        on_right = np.zeros(len(self.object_names) + 1, dtype=bool)
+        on_left[left] = True
+        on_right[right] = True
+        both = np.flatnonzero(on_left[:-1] & on_right[:-1])
+        return int(both[0]) if len(both) else NO_OBJECT
 
     def update(self, data: mujoco.MjData, gripper_closed: bool) -> None:
         """Apply the engage / release rules for the current contacts and gripper command."""

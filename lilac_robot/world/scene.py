@@ -164,9 +164,11 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
     _add_table(spec)
     floor = world.add_geom()
     floor.name = "floor"
-    floor.type = mujoco.mjtGeom.mjGEOM_PLANE
-    floor.size = [3.0, 3.0, 0.1]
-    floor.pos = [0.0, 0.0, -0.75]
+    # A slab, not a plane: a plane's bounding box is infinite, so every awake body would be
+    # tested against it on every step (~12% of an idle arm's step).
+    floor.type = mujoco.mjtGeom.mjGEOM_BOX
+    floor.size = [3.0, 3.0, 0.05]
+    floor.pos = [0.0, 0.0, -0.80]
     floor.rgba = [0.45, 0.45, 0.5, 1.0]
     floor.contype, floor.conaffinity = objects.SCENE_CONTYPE, objects.SCENE_CONAFFINITY
     for pos, direction in (((0.4, -0.8, 2.0), (-0.1, 0.3, -1.0)), ((0.4, 0.8, 2.0), (-0.1, -0.3, -1.0))):

@@ -10,8 +10,9 @@
   reference code does, a torch eager forward with a batch of one under no_grad. Same run, same state.
   decode_with_features_p99_us adds building the state vector from an Observation.
 * correction_p95_ms: utterance string (never seen before, so not cached) -> new control space:
-  screening, encoding, exemplar retrieval, learned gate, basis. correction_cached_p95_ms: the same
-  utterance said again.
+  screening, encoding, intent classification and exemplar retrieval, learned gate, basis.
+  correction_cached_p95_ms: the same utterance said again. correction_encoder says whether single
+  sentences went through the traced encoder forward or the eager modules (`language.encoder`).
 """
 
 from __future__ import annotations
@@ -132,6 +133,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "correction_cached_p95_ms": round(float(np.percentile(cached_ms, 95)), 3),
         "correction_utterances": len(novel),
         "correction_accepted_share": round(float(np.mean([runtime.parse(t).accepted for t in novel])), 3),
+        "correction_encoder": "traced" if runtime.parser.encoder.traced else "eager",
         "gate": runtime.gate.name,
         "torch_threads": torch.get_num_threads(),
         "load_average": [round(x, 2) for x in os.getloadavg()],

@@ -9,6 +9,16 @@ and the model is conditioned on emb(e*). The match is *accepted* when the simila
 index's threshold; a rejected utterance never changes the control space, and the caller reports
 the closest exemplars instead.
 
+Which intent (`match`, rule "classifier", the default): the plain nearest neighbour confuses
+sentences that differ in one direction word ("more to the right side" -> "a bit more to the left",
+0.80), so the intent is decided by a softmax-regression classifier trained on all exemplar
+embeddings (`language.intent_classifier`), and e* is the nearest exemplar *of that intent*:
+
+    c* = argmax_c p(c | emb(u)),     e* = argmax_{e : intent(e) = c*} <emb(u), emb(e)>,
+
+with `similarity` = <emb(u), emb(e*)> compared to the threshold as before. Rule "nearest" is the
+plain nearest neighbour (c* = intent of the overall nearest exemplar), kept for comparison.
+
 Choosing the threshold (`choose_threshold`): every training utterance is held out in turn and
 matched against the others (leave-one-out). A held-out paraphrase whose nearest neighbour names the
 same intent should be accepted; every off-task distractor sentence (`DISTRACTORS`) should be
@@ -19,26 +29,36 @@ vs "a bit more to the left", 0.8) overlap the correct matches, so no threshold s
 including them would reject most correct paraphrases too; they are a limit of retrieval itself.
 
 On disk (inside a run directory): `exemplars.json` (utterances, intents, threshold, how it was
-chosen) and `exemplar_embeddings.npy` (N, dim) float32, row i embedding utterance i.
+chosen), `exemplar_embeddings.npy` (N, dim) float32, row i embedding utterance i, and
+`intent_classifier.safetensors`. A run written before the classifier existed has no such file;
+its classifier is fitted from the stored embeddings when it is loaded (deterministic, < 1 s).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Final, NamedTuple
+from typing import TYPE_CHECKING, Any, Final, NamedTuple
 
 import numpy as np
 
 from lilac_robot.errors import UserInputError
 from lilac_robot.io import atomic_path, write_json_atomic
+from lilac_robot.language.intent_classifier import CLASSIFIER_FILE, IntentClassifier
 
 INDEX_FILE: Final[str] = "exemplars.json"
 EMBEDDINGS_FILE: Final[str] = "exemplar_embeddings.npy"
 # Used only when no utterance has a same-intent paraphrase to hold out.
 FALLBACK_THRESHOLD: Final[float] = 0.6
+if TYPE_CHECKING:
+    from lilac_robot.language.encoder import SentenceEncoder
+
+INTENT_RULES: Final[tuple[str, ...]] = ("classifier", "nearest")
+
+log = logging.getLogger(__name__)
 
 # Sentences a person might say near the robot that name no intent; they must be rejected.
 DISTRACTORS: Final[tuple[str, ...]] = (
@@ -73,21 +93,37 @@ class Neighbour(NamedTuple):
     similarity: float
 
 
+class Match(NamedTuple):
+    """What an utterance is matched to: the exemplar e*, its intent c*, their cosine similarity and
+    the classifier's confidence p(c* | emb(u)) (None under the "nearest" rule)."""
+
+    exemplar: str
+    intent: str
+    similarity: float
+    confidence: float | None
+
+
 @dataclass(frozen=True)
 class ExemplarIndex:
-    """Training utterances with their intents and unit embeddings, plus the acceptance threshold."""
+    """Training utterances with their intents and unit embeddings, the acceptance threshold and the
+    intent classifier (fitted on the embeddings when none is given)."""
 
     utterances: tuple[str, ...]
     intents: tuple[str, ...]
     embeddings: np.ndarray  # (N, dim) float32, unit rows
     threshold: float
     selection: dict[str, Any] = field(default_factory=dict)
+    classifier: IntentClassifier | None = None
 
     def __post_init__(self) -> None:
         if len(self.utterances) != len(self.intents) or self.embeddings.shape[0] != len(self.utterances):
             raise ValueError("an exemplar index needs one intent and one embedding row per utterance")
         if len(set(self.utterances)) != len(self.utterances):
             raise ValueError("exemplar utterances must be distinct")
+        if self.classifier is None and self.size:
+            object.__setattr__(self, "classifier", IntentClassifier.fit(self.embeddings, self.intents))
+        elif self.classifier is not None and (set(self.classifier.intents) != set(self.intents) or self.classifier.weights.shape[0] != self.embeddings.shape[1]):
+            raise ValueError("the intent classifier was trained on other intents or embeddings than the exemplars")
 
     @property
     def size(self) -> int:
@@ -110,13 +146,32 @@ class ExemplarIndex:
         top = top[np.argsort(-similarities[top], kind="stable")]
         return [Neighbour(self.utterances[i], self.intents[i], float(similarities[i])) for i in top]
 
+    @cached_property
+    def _rows_by_intent(self) -> dict[str, np.ndarray]:
+        return {intent: np.flatnonzero(np.asarray(self.intents) == intent) for intent in set(self.intents)}
+
+    def match(self, embedding: np.ndarray, rule: str = "classifier") -> Match:
+        """The exemplar and intent a unit `embedding` (dim,) is matched to (see the module docstring)."""
+        if rule not in INTENT_RULES:
+            raise ValueError(f"unknown intent rule {rule!r}; choose one of {INTENT_RULES}")
+        similarities = self.embeddings @ np.asarray(embedding, dtype=np.float32)
+        if rule == "nearest" or self.classifier is None:
+            best = int(np.argmax(similarities))
+            return Match(self.utterances[best], self.intents[best], float(similarities[best]), None)
+        intent, confidence = self.classifier.predict(embedding)
+        rows = self._rows_by_intent[intent]
+        best = int(rows[np.argmax(similarities[rows])])
+        return Match(self.utterances[best], intent, float(similarities[best]), confidence)
+
     def accepts(self, similarity: float) -> bool:
         """Whether a match this similar is accepted (similarity >= threshold)."""
         return bool(similarity >= self.threshold)
 
     def save(self, directory: Path) -> None:
-        """Write `exemplars.json` and `exemplar_embeddings.npy` into `directory` (atomically each)."""
+        """Write `exemplars.json`, `exemplar_embeddings.npy` and the classifier into `directory` (atomically each)."""
         directory = Path(directory)
+        if self.classifier is not None:
+            self.classifier.save(directory)
         with atomic_path(directory / EMBEDDINGS_FILE) as tmp:
             with open(tmp, "wb") as handle:
                 np.save(handle, np.asarray(self.embeddings, dtype=np.float32), allow_pickle=False)
@@ -132,7 +187,10 @@ class ExemplarIndex:
         try:
             meta = json.loads((directory / INDEX_FILE).read_text(encoding="utf-8"))
             embeddings = np.load(directory / EMBEDDINGS_FILE, allow_pickle=False)
-            return cls(tuple(meta["utterances"]), tuple(meta["intents"]), embeddings.astype(np.float32), float(meta["threshold"]), meta.get("selection", {}))
+            classifier = IntentClassifier.load(directory) if (directory / CLASSIFIER_FILE).is_file() else None
+            if classifier is None and meta["utterances"]:
+                log.info("%s has no %s (written before intent classification); fitting it from the stored exemplars", directory, CLASSIFIER_FILE)
+            return cls(tuple(meta["utterances"]), tuple(meta["intents"]), embeddings.astype(np.float32), float(meta["threshold"]), meta.get("selection", {}), classifier)
         except (OSError, ValueError, KeyError, TypeError) as error:
             raise UserInputError(f"the exemplar index in {directory} is missing or damaged ({error}); retrain the run") from None
 
@@ -177,3 +235,10 @@ def choose_threshold(embeddings: np.ndarray, intents: tuple[str, ...], distracto
         rejected_negatives=float((negatives < chosen).mean()) if len(negatives) else None,
     )
     return chosen, report
+
+
+def build_index(utterances: tuple[str, ...], intents: tuple[str, ...], encoder: SentenceEncoder) -> ExemplarIndex:
+    """Embed distinct `utterances`, choose the threshold against `DISTRACTORS`, fit the intent classifier."""
+    embeddings = encoder.encode(list(utterances))
+    threshold, selection = choose_threshold(embeddings, intents, encoder.encode(list(DISTRACTORS)))
+    return ExemplarIndex(tuple(utterances), tuple(intents), embeddings, threshold, selection)

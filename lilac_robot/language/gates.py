@@ -7,7 +7,7 @@ the value in `ALPHA_VALUES`, and are chosen by name:
   (unit vector, dim d), trained on the dataset's alpha labels:
       p(c | x) = softmax(W^T x + b)_c,  c in {0, 0.5, 1},
   fitted by minimising the class-balanced cross-entropy + (l2 / 2) ||W||^2 with L-BFGS
-  (deterministic). Classes absent from the labels are never predicted. Output: argmax_c p(c | x).
+  (deterministic; `language.softmax`). Classes absent from the labels are never predicted. Output: argmax_c p(c | x).
 * `table`: a JSON object utterance -> alpha (what the public LILAC code shipped), looked up by
   the retrieved exemplar (then by the raw utterance); a miss falls back to `learned` and is logged.
 * `prompt`: the paper's few-shot language-model prompt; see `lilac_robot.language.prompt_gate`.
@@ -29,12 +29,11 @@ import numpy as np
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import ALPHA_VALUES
 from lilac_robot.io import atomic_path
+from lilac_robot.language.softmax import fit_softmax_regression, softmax_rows
 
 GATE_NAMES: Final[tuple[str, ...]] = ("learned", "prompt", "table")
 LEARNED_WEIGHTS_FILE: Final[str] = "gate_learned.safetensors"
 GATE_CONFIG_FILE: Final[str] = "gate.json"
-# Logit of a class the training labels never contain (finite, so it survives safetensors/JSON).
-ABSENT_CLASS_LOGIT: Final[float] = -1.0e4
 
 log = logging.getLogger(__name__)
 
@@ -60,10 +59,7 @@ class LearnedGate:
 
     def probabilities(self, embedding: np.ndarray) -> np.ndarray:
         """p(alpha = ALPHA_VALUES[c] | embedding), shape (3,)."""
-        logits = np.asarray(embedding, dtype=np.float32) @ self.weights + self.bias
-        logits = logits - logits.max()
-        exp = np.exp(logits)
-        return exp / exp.sum()
+        return softmax_rows(np.asarray(embedding, dtype=np.float32) @ self.weights + self.bias)
 
     def alpha(self, utterance: str, embedding: np.ndarray, exemplar: str) -> float:
         """argmax_c p(c | embedding) as an alpha value."""
@@ -73,33 +69,8 @@ class LearnedGate:
     @classmethod
     def fit(cls, embeddings: np.ndarray, alphas: np.ndarray, l2: float = 1e-2) -> LearnedGate:
         """Fit W, b on (N, dim) unit embeddings and their (N,) alpha labels in {0, 0.5, 1}."""
-        from scipy.optimize import minimize
-
-        x = np.asarray(embeddings, dtype=np.float64)
         labels = np.array([ALPHA_VALUES.index(float(a)) for a in alphas], dtype=int)
-        num, dim = x.shape
-        present = np.unique(labels)
-        onehot = np.eye(len(ALPHA_VALUES))[labels]
-        counts = np.bincount(labels, minlength=len(ALPHA_VALUES))
-        sample_weight = (num / (len(present) * counts[labels]))[:, None]  # class-balanced
-        mask = np.full(len(ALPHA_VALUES), ABSENT_CLASS_LOGIT)
-        mask[present] = 0.0
-
-        def loss_and_grad(theta: np.ndarray) -> tuple[float, np.ndarray]:
-            weights = theta[: dim * 3].reshape(dim, 3)
-            bias = theta[dim * 3 :]
-            logits = x @ weights + bias + mask
-            logits -= logits.max(axis=1, keepdims=True)
-            log_p = logits - np.log(np.exp(logits).sum(axis=1, keepdims=True))
-            loss = -(sample_weight * onehot * log_p).sum() / num + 0.5 * l2 * (weights**2).sum()
-            residual = sample_weight * (np.exp(log_p) - onehot) / num
-            grad_w = x.T @ residual + l2 * weights
-            return float(loss), np.concatenate([grad_w.ravel(), residual.sum(axis=0)])
-
-        result = minimize(loss_and_grad, np.zeros(dim * 3 + 3), jac=True, method="L-BFGS-B", options={"maxiter": 500})
-        weights = result.x[: dim * 3].reshape(dim, 3)
-        bias = result.x[dim * 3 :] + mask
-        return cls(weights.astype(np.float32), bias.astype(np.float32))
+        return cls(*fit_softmax_regression(embeddings, labels, len(ALPHA_VALUES), l2))
 
     def save(self, directory: Path) -> None:
         """Write `gate_learned.safetensors` into `directory` atomically."""

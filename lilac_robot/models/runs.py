@@ -7,6 +7,7 @@
       normalization.json          state mean/std and action scale (`models.normalization`)
       exemplars.json              exemplar utterances, intents, acceptance threshold
       exemplar_embeddings.npy     (N, L) float32 exemplar embeddings
+      intent_classifier.safetensors  the intent classifier on those embeddings (older runs: fitted on load)
       gate.json                   the default gate and its settings
       gate_learned.safetensors    the learned gate (always present: the other gates fall back to it)
       metrics.json                training status, losses and held-out quality

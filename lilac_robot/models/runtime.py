@@ -29,7 +29,8 @@ import numpy as np
 import torch
 
 from lilac_robot.language.encoder import DEFAULT_ENCODER, SentenceEncoder, shared_encoder
-from lilac_robot.language.exemplars import ExemplarIndex, Neighbour
+from lilac_robot.language.direction_guard import opposite_direction_word
+from lilac_robot.language.exemplars import ExemplarIndex, Match, Neighbour
 from lilac_robot.language.gates import AlphaGate, TableGate, read_alpha_table
 from lilac_robot.language.prompt_gate import PromptBackend, PromptGate
 from lilac_robot.language.utterance import screen_utterance
@@ -46,10 +47,13 @@ log = logging.getLogger(__name__)
 class ParseResult:
     """What an utterance was understood as.
 
-    exemplar/intent/similarity describe the nearest training exemplar (None/0 when the utterance
-    could not be encoded at all); `accepted` says whether it is close enough to act on; alpha is
-    the gate's value for an accepted utterance (None when rejected); `closest` the top three
-    `Neighbour(exemplar, intent, similarity)`; `reason` says why a rejected utterance was refused.
+    intent is the intent classifier's choice and exemplar/similarity the nearest training exemplar
+    of that intent (`ExemplarIndex.match`; None/0 when the utterance could not be encoded at all);
+    `accepted` says whether it is close enough to act on and names no contradicting direction
+    (`language.direction_guard`); alpha is the gate's value for an accepted utterance (None when
+    rejected); `closest` the top three `Neighbour(exemplar, intent, similarity)` of any intent;
+    `reason` says why a rejected utterance was refused; `intent_confidence` is the classifier's
+    p(intent | utterance) (None when there is no classifier).
     """
 
     utterance: str
@@ -61,6 +65,7 @@ class ParseResult:
     gate: str
     closest: tuple[Neighbour, ...]
     reason: str | None = None
+    intent_confidence: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (closest as [{exemplar, intent, similarity}])."""
@@ -88,10 +93,14 @@ def gate_for_run(run: Run, name: str | None = None, *, table_path: Path | None =
 class UtteranceParser:
     """Utterance -> ParseResult through the encoder, the exemplar index and a gate."""
 
-    def __init__(self, index: ExemplarIndex, gate: AlphaGate, encoder: SentenceEncoder) -> None:
+    def __init__(self, index: ExemplarIndex, gate: AlphaGate, encoder: SentenceEncoder, *, intent_rule: str = "classifier", direction_guard: bool = True) -> None:
+        """`intent_rule` and `direction_guard` exist to measure alternatives (`lilac retrieval`);
+        the defaults are what runs use: the intent classifier with the direction guard on."""
         self.index = index
         self.gate = gate
         self.encoder = encoder
+        self.intent_rule = intent_rule
+        self.direction_guard = direction_guard
 
     def _embed(self, utterance: object) -> tuple[str, str | None, np.ndarray | None, str | None]:
         """(display text, cleaned text, unit embedding, reason); embedding None when refused."""
@@ -116,12 +125,21 @@ class UtteranceParser:
         if embedding is None or cleaned is None:
             return ParseResult(text, None, None, 0.0, False, None, self.gate.name, (), reason)
         closest = tuple(self.index.nearest(embedding, 3))
-        best = closest[0]
-        if not self.index.accepts(best.similarity):
-            reason = f"not understood: the closest known utterance is {best.exemplar!r} (similarity {best.similarity:.2f} < {self.index.threshold:.2f})"
-            return ParseResult(text, best.exemplar, best.intent, best.similarity, False, None, self.gate.name, closest, reason)
-        alpha = float(self.gate.alpha(cleaned, embedding, best.exemplar))
-        return ParseResult(text, best.exemplar, best.intent, best.similarity, True, alpha, self._gate_name(), closest)
+        match = self.index.match(embedding, self.intent_rule)
+        reason = self._refusal(cleaned, match)
+        if reason is not None:
+            return ParseResult(text, match.exemplar, match.intent, match.similarity, False, None, self.gate.name, closest, reason, match.confidence)
+        alpha = float(self.gate.alpha(cleaned, embedding, match.exemplar))
+        return ParseResult(text, match.exemplar, match.intent, match.similarity, True, alpha, self._gate_name(), closest, None, match.confidence)
+
+    def _refusal(self, cleaned: str, match: Match) -> str | None:
+        """Why `match` must not be acted on (too dissimilar, or the words name the opposite direction), else None."""
+        if not self.index.accepts(match.similarity):
+            return f"not understood: the closest known utterance is {match.exemplar!r} (similarity {match.similarity:.2f} < {self.index.threshold:.2f})"
+        contradiction = opposite_direction_word(cleaned, match.intent) if self.direction_guard else None
+        if contradiction is not None:
+            return f"not understood: it says {contradiction!r} but resembles the {match.intent!r} corrections; say the direction again"
+        return None
 
     def gate_value(self, utterance: object) -> dict[str, Any]:
         """{"utterance", "alpha", "gate", "accepted", "reason"}: the gate's alpha for any encodable
@@ -129,9 +147,9 @@ class UtteranceParser:
         text, cleaned, embedding, reason = self._embed(utterance)
         if embedding is None or cleaned is None:
             return {"utterance": text, "alpha": None, "gate": self.gate.name, "accepted": False, "reason": reason}
-        best = self.index.nearest(embedding, 1)[0]
-        alpha = float(self.gate.alpha(cleaned, embedding, best.exemplar))
-        return {"utterance": text, "alpha": alpha, "gate": self._gate_name(), "accepted": self.index.accepts(best.similarity), "reason": None}
+        match = self.index.match(embedding, self.intent_rule)
+        alpha = float(self.gate.alpha(cleaned, embedding, match.exemplar))
+        return {"utterance": text, "alpha": alpha, "gate": self._gate_name(), "accepted": self._refusal(cleaned, match) is None, "reason": None}
 
 
 def _numpy(tensor: torch.Tensor) -> np.ndarray:

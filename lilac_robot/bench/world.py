@@ -1,9 +1,18 @@
 """`lilac bench world`: simulated seconds per wall second for the scripted expert at 10 Hz.
 
-One process, one `SimRobot`; the expert runs every task on a few seeds (the first episode, which
-also compiles the model, is excluded). `real_time_factor` is total simulated time over total
-wall time; `cpu_real_time_factor` uses this process's CPU time, which shows what the code costs
-when other processes share the cores.
+One process, one `SimRobot` at 10 Hz control (500 Hz physics); the expert runs every task on a
+few seeds (3, or 1 with --quick); a first warm-up episode, which also compiles the model and
+settles the marbles, is excluded. Reported per task and in total:
+
+    real_time_factor      = simulated s / wall s          (the target: >= 50)
+    cpu_real_time_factor  = simulated s / this process's CPU s
+    physics_cpu_share     = CPU s inside `World.step` (MuJoCo substeps and the grasp assist)
+                            / all CPU s; the rest is the expert, the IK, the task checks and
+                            the observations
+
+On the shared 2-core machine other processes take turns on the cores, so the wall figure depends
+on the load as much as on the code: the CPU figure is what the code costs, and the 1/5/15-minute
+load averages before and after are recorded (run with `nice -n 0` when `uptime` is low).
 """
 
 from __future__ import annotations
@@ -15,6 +24,12 @@ import time
 from lilac_robot.intents import TASK_IDS
 
 TARGET_REAL_TIME_FACTOR = 50.0
+CONTROL_RATE_HZ = 10.0
+WARMUP_SEED = 999
+
+
+def _load_averages() -> list[float]:
+    return [round(value, 2) for value in os.getloadavg()]
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -23,34 +38,52 @@ def run(args: argparse.Namespace) -> dict:
     from lilac_robot.world.scene import World
 
     seeds = range(1) if args.quick else range(3)
+    load_before = _load_averages()
     world = World(0)
-    rollout(SimRobot(world, task=TASK_IDS[0]), TASK_IDS[0], 999)  # warm-up
-    sim_s = wall_s = cpu_s = 0.0
-    per_task: dict[str, float] = {}
+    physics_cpu_s = [0.0]
+    world_step = world.step
+
+    def timed_world_step(n_substeps: int = 1) -> None:
+        started = time.process_time()
+        world_step(n_substeps)
+        physics_cpu_s[0] += time.process_time() - started
+
+    world.step = timed_world_step  # type: ignore[method-assign]  # bench-only instrumentation
+    rollout(SimRobot(world, control_rate_hz=CONTROL_RATE_HZ, task=TASK_IDS[0]), TASK_IDS[0], WARMUP_SEED)
+    totals = {"sim": 0.0, "wall": 0.0, "cpu": 0.0, "physics": 0.0}
+    per_task: dict[str, dict[str, float]] = {}
     successes = episodes = 0
     for task in TASK_IDS:
-        robot = SimRobot(world, control_rate_hz=10.0, task=task)
-        task_sim = 0.0
+        robot = SimRobot(world, control_rate_hz=CONTROL_RATE_HZ, task=task)
+        sim_s = 0.0
+        physics_cpu_s[0] = 0.0
         wall0, cpu0 = time.perf_counter(), time.process_time()
         for seed in seeds:
             result = rollout(robot, task, seed)
-            task_sim += result.sim_time_s
+            sim_s += result.sim_time_s
             successes += result.success
             episodes += 1
-        task_wall = time.perf_counter() - wall0
-        cpu_s += time.process_time() - cpu0
-        wall_s += task_wall
-        sim_s += task_sim
-        per_task[task] = round(task_sim / task_wall, 1)
+        wall_s, cpu_s = time.perf_counter() - wall0, time.process_time() - cpu0
+        per_task[task] = {
+            "real_time_factor": round(sim_s / wall_s, 1),
+            "cpu_real_time_factor": round(sim_s / cpu_s, 1),
+            "physics_cpu_share": round(physics_cpu_s[0] / cpu_s, 2),
+            "simulated_s": round(sim_s, 1),
+        }
+        for key, value in (("sim", sim_s), ("wall", wall_s), ("cpu", cpu_s), ("physics", physics_cpu_s[0])):
+            totals[key] += value
     return {
-        "real_time_factor": round(sim_s / wall_s, 1),
-        "cpu_real_time_factor": round(sim_s / cpu_s, 1),
+        "real_time_factor": round(totals["sim"] / totals["wall"], 1),
+        "cpu_real_time_factor": round(totals["sim"] / totals["cpu"], 1),
+        "physics_cpu_share": round(totals["physics"] / totals["cpu"], 2),
         "target_real_time_factor": TARGET_REAL_TIME_FACTOR,
-        "per_task_real_time_factor": per_task,
-        "simulated_s": round(sim_s, 1),
+        "per_task": per_task,
+        "simulated_s": round(totals["sim"], 1),
         "episodes": episodes,
         "expert_success_rate": successes / episodes,
-        "control_rate_hz": 10.0,
-        "load_average_1min": round(os.getloadavg()[0], 2),
+        "control_rate_hz": CONTROL_RATE_HZ,
+        "physics_dt_s": world.model.opt.timestep,
+        "load_average_before": load_before,
+        "load_average_after": _load_averages(),
         "cpu_count": os.cpu_count(),
     }

@@ -9,10 +9,8 @@ with the intent it demonstrates and that intent's alpha label.
 
 from __future__ import annotations
 
-import numpy as np
-
-from lilac_robot.data.actions import ee_delta_actions, joint_delta_actions
 from lilac_robot.data.episode import Episode, make_utterance
+from lilac_robot.data.recording import episode_from_observations
 from lilac_robot.teleop.session import StepInfo
 from lilac_robot.world.objects import TRACKED_OBJECTS
 
@@ -28,31 +26,22 @@ class EpisodeRecorder:
         self.steps.append(info)
 
     def episode(self, utterance: str, intent: str, control_rate_hz: float, seed: int | None, metadata: dict[str, object] | None = None) -> Episode:
-        """The recorded steps as a teleoperation `Episode` (raises ValueError with no steps)."""
+        """The recorded steps as a teleoperation `Episode` (raises ValueError with no steps).
+
+        The simulation reports every tracked object, so `episode_from_observations` never lacks one.
+        """
         if not self.steps:
             raise ValueError("no steps were recorded")
         observations = [s.observation for s in self.steps] + [self.steps[-1].next_observation]
-        gripper_command = np.array([s.command.gripper for s in self.steps] + [self.steps[-1].command.gripper], dtype=float)
-        joint_positions = np.stack([o.joint_positions for o in observations])
-        ee_position = np.stack([o.ee_position_base for o in observations])
-        ee_quat = np.stack([o.ee_quat_base for o in observations])
-        object_positions = np.stack(
-            [np.stack([np.asarray(o.object_positions_base.get(name, np.full(3, np.nan))) for name in TRACKED_OBJECTS]) for o in observations]
-        )
-        return Episode(
+        gripper_commands = [s.command.gripper for s in self.steps] + [self.steps[-1].command.gripper]
+        return episode_from_observations(
+            observations,
+            gripper_commands,
             intent=intent,
             source="teleop",
             control_rate_hz=control_rate_hz,
             object_names=TRACKED_OBJECTS,
             utterances=[make_utterance(utterance, intent)],
-            joint_positions=joint_positions,
-            ee_position=ee_position,
-            ee_quat=ee_quat,
-            gripper_width=np.array([o.gripper_width for o in observations], dtype=float),
-            gripper_command=gripper_command,
-            object_positions=object_positions,
-            actions_ee_delta=ee_delta_actions(ee_position, ee_quat),
-            actions_joint_delta=joint_delta_actions(joint_positions),
             seed=seed,
             metadata=dict(metadata or {}),
         )

@@ -29,6 +29,8 @@ def test_wilson_interval_edges_stay_informative_and_inside_unit_interval():
     lower, upper = wilson_interval(20, 20)
     assert upper == pytest.approx(1.0) and 0.8 < lower < 0.9
     assert wilson_interval(0, 0) == (0.0, 1.0)
+    for n in (5, 7, 10, 15, 50):  # exact ends, whatever the rounding
+        assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0
     with pytest.raises(ValueError):
         wilson_interval(3, 2)
 

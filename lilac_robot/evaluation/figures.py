@@ -106,7 +106,7 @@ def plot_method_bars(methods: dict[str, dict], out_path: Path, title: str = "") 
 
     figure, (success_axes, jerk_axes) = plt.subplots(1, 2, figsize=(4 + 1.3 * len(names), 3.8))
     success_axes.bar(positions, 100 * rates, color=colours,
-                     yerr=100 * np.vstack([rates - lower, upper - rates]), capsize=4)
+                     yerr=100 * np.clip(np.vstack([rates - lower, upper - rates]), 0.0, None), capsize=4)
     success_axes.set_ylim(0, 105)
     success_axes.set_ylabel("success rate (%)")
     success_axes.set_title("Success (95% Wilson CI)")

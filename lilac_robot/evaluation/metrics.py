@@ -43,7 +43,10 @@ def wilson_interval(successes: int, n: int, z: float = WILSON_Z_95) -> tuple[flo
     denominator = 1.0 + z2 / n
     centre = (p_hat + z2 / (2 * n)) / denominator
     half = z / denominator * math.sqrt(p_hat * (1 - p_hat) / n + z2 / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # The bounds are exactly 0 at k = 0 and exactly 1 at k = n; rounding must not move them.
+    lower = 0.0 if successes == 0 else max(0.0, centre - half)
+    upper = 1.0 if successes == n else min(1.0, centre + half)
+    return lower, upper
 
 
 def input_jerk(z_inputs: np.ndarray, control_rate_hz: float) -> float:

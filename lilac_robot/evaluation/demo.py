@@ -144,13 +144,14 @@ def describe_status_change(before, after) -> list[str]:
     lines = []
     if after.message and (before is None or after.message != before.message) and "not understood" in after.message:
         lines.append(f"LILAC did not understand that: {after.message}")
+    correction_ended = before is not None and before.correction is not None and after.correction is None
     exemplar_changed = before is None or after.exemplar != before.exemplar or after.correction != before.correction
-    if after.exemplar is not None and exemplar_changed:
+    if after.exemplar is not None and exemplar_changed and not correction_ended:
         role = "a correction" if after.correction is not None else "the instruction"
         kind = {1.0: "needs the scene (alpha 1)", 0.5: "half grounded (alpha 0.5)", 0.0: "needs no scene context (alpha 0)"}
         alpha = kind.get(after.alpha, f"alpha {after.alpha}")
         lines.append(f'LILAC took it as {role}, closest training phrase "{after.exemplar}", {alpha}')
-    if before is not None and before.correction is not None and after.correction is None:
+    if correction_ended:
         lines.append("LILAC dropped back to the instruction's control space")
     return lines
 

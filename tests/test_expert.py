@@ -12,7 +12,9 @@ import pytest
 from lilac_robot.data.expert import ScriptedExpert, rollout
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.sim import SimRobot
+from lilac_robot.world import objects
 from lilac_robot.world.scene import World
+from lilac_robot.world.tasks import marbles_inside, marbles_poured, tilt_rad
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +77,28 @@ def test_expert_regrasps_after_the_object_is_knocked_out_of_the_hand(world: Worl
     after = phases[phases.index("transport") + 1 :]
     assert "approach" in after or "descend" in after  # went back for the banana
     assert expert.phase in ("retreat", "done", "release")
+
+
+def test_pour_tilts_the_cup_and_lifting_never_alternates_with_transport(world: World) -> None:
+    """The marbles end in the mug, out of the cup, after a tilt past 90 degrees (not a cup held over it)."""
+    robot = SimRobot(world, task="pour-coffee")
+    observation = robot.reset(3)
+    expert = ScriptedExpert("pour-coffee")
+    expert.reset(observation)
+    phases, max_tilt_rad = [], 0.0
+    while not robot.task.status.done:
+        command = expert.act(observation)
+        phases.append(expert.phase)
+        robot.command(command.twist_base, command.gripper)
+        observation = robot.observe()
+        max_tilt_rad = max(max_tilt_rad, tilt_rad(world, "cup"))
+    assert robot.task.status.success, robot.task.status.failure_cause
+    assert max_tilt_rad > np.radians(90.0)
+    poured = marbles_poured(world, "mug", objects.MUG)
+    assert poured.mean() >= 0.6 and not (poured & marbles_inside(world, "cup", objects.CUP)).any()
+    starts = [phase for i, phase in enumerate(phases) if i == 0 or phase != phases[i - 1]]
+    assert starts.count("lift") == 1 and starts.count("transport") == 1, starts
+    assert starts.index("tilt") > starts.index("lower") > starts.index("transport")
 
 
 def test_unknown_task_is_rejected() -> None:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from lilac_robot.world import objects
-from lilac_robot.world.scene import World
-from lilac_robot.world.tasks import FAILURE_CAUSES, make_task
+from lilac_robot.world.scene import World, settled_cup_contents
+from lilac_robot.world.tasks import FAILURE_CAUSES, make_task, marbles_inside, marbles_poured
 
 
 @pytest.fixture()
@@ -60,15 +61,45 @@ def test_bowl_knocked_off_with_the_pedestal_is_a_failure(world: World) -> None:
     assert not status.success and status.failure_cause == "pedestal-toppled"
 
 
-def test_marbles_emptied_into_the_mug_succeed(world: World) -> None:
+def test_marbles_emptied_into_the_mug_succeed_once_they_rest(world: World) -> None:
     task = make_task("pour-coffee")
     task.reset(world)
     mug = world.object_pose("mug")[0]
     for i in range(objects.NUM_MARBLES):
         offset = np.array([0.012 * np.cos(i), 0.012 * np.sin(i), 0.03 + 0.018 * i])
         _move(world, objects.marble_name(i), mug + offset)
+    assert not task.evaluate(world).success  # still falling
     world.step(500)
     assert task.evaluate(world).success
+
+
+def test_a_full_cup_standing_inside_the_mug_is_not_a_pour(world: World) -> None:
+    """The old rule (marble centres within the mug's walls) called this a success."""
+    task = make_task("pour-coffee")
+    task.reset(world)
+    mug = world.object_pose("mug")[0]
+    cup = mug + np.array([0.0, 0.0, objects.MUG.bottom + 0.001])
+    _move(world, "cup", cup, np.array([1.0, 0.0, 0.0, 0.0]))
+    for i, offset in enumerate(settled_cup_contents().marble_offsets):
+        _move(world, objects.marble_name(i), cup + offset)
+    world.step(500)
+    assert marbles_inside(world, "mug", objects.MUG).all()  # what the old rule counted
+    assert marbles_inside(world, "cup", objects.CUP).all()
+    assert not task.evaluate(world).success
+
+
+def test_a_full_cup_held_tilted_over_the_bowl_is_not_a_pour(world: World) -> None:
+    """Cup frame test: the marbles are in the cup, whatever the cup's pose, so none is poured."""
+    bowl = world.object_pose("bowl")[0]
+    tilted = np.array([np.cos(np.radians(10)), np.sin(np.radians(10)), 0.0, 0.0])  # 20 degrees about x
+    cup = bowl + np.array([0.0, 0.0, objects.BOWL.bottom + 0.001])
+    _move(world, "cup", cup, tilted)
+    rotation = np.empty(9)
+    mujoco.mju_quat2Mat(rotation, tilted)
+    for i, offset in enumerate(settled_cup_contents().marble_offsets):
+        _move(world, objects.marble_name(i), cup + rotation.reshape(3, 3) @ offset)
+    assert marbles_inside(world, "bowl", objects.BOWL).mean() >= 0.6
+    assert not marbles_poured(world, "bowl", objects.BOWL).any()
 
 
 def test_marbles_on_the_table_are_spilled(world: World) -> None:

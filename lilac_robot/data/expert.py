@@ -1,8 +1,9 @@
 """The scripted expert: a closed-loop waypoint controller on privileged object poses.
 
 It issues the same `Command(twist_base, gripper)` a person would: approach, descend, grasp, lift,
-transport, then place (pick tasks) or tilt, pour and tilt back (pour tasks), turning the gripper
-where the task needs it (aligning the banana with the basket, the basket with the tray).
+transport, then place (pick tasks) or lower to a pour pose, tilt, pour and tilt back (pour tasks),
+turning the gripper where the task needs it (aligning the banana with the basket, the basket with
+the tray).
 
 Every decision is re-derived from the current `Observation` (state-based phases with progress
 checks), so an imperfectly driven robot still gets a sensible desired command:
@@ -10,14 +11,28 @@ checks), so an imperfectly driven robot still gets a sensible desired command:
 * holding is inferred, not remembered: the fingers have stopped closing at the width the grasp
   expects and the grasp point is at the TCP;
 * a finished placement is recognised from the object's pose (e.g. the banana inside the basket);
-* the only memory is the previous gripper width (to see that closing has stopped), the pour
-  dwell (control steps spent tilted past the pour angle) and whether the pour has been done.
+* the only memory is the previous gripper width (to see that closing has stopped), the previous
+  phase (hysteresis between lifting and transporting), the pour dwell (control steps spent at the
+  pour angle) and whether the pour has been done.
 
-Control law. Target TCP pose (p*, R*) per phase; twist v = clip(K_LIN (p* - p), V_MAX),
-w = clip(K_ROT rotvec(R* R^T), W_MAX), base frame. Grasp orientations are "hand down, yawed by
-psi": R* = Rz(psi) Rx(pi) (fingers close along Rz(psi) y). Pouring rolls the cup about base +x
-(R* = Rx(theta) R_grasp): the arm's wrist reaches ~140 degrees that way, the mouth turns to -y.
-Carried objects are steered by their own position: p* = p + (object target - object position).
+Control law. Target TCP pose (p*, q*) per phase; twist v = clip(K_LIN (p* - p), V_MAX),
+w = clip(K_ROT rotvec(q* q^-1), W_MAX), base frame. Grasp orientations are "hand down, yawed by
+psi": q* = Rz(psi) Rx(pi) (fingers close along Rz(psi) y). Carried objects are steered by their
+own position: p* = p + (object target - object position).
+
+Pouring (sideways, so the wrist turns rather than the elbow). The cup's mouth turns along d, the
+horizontal tangent at the target (perpendicular to the base-to-target direction), with the sign
+that leaves the tilted wrist more room from the tall neighbours (`_wrist_clearance`); the tilt
+axis is u = z x d, so a tilt theta about u takes the cup's axis a = Rot(u, theta) z towards d.
+The fingers close along u (the grasp yaw is chosen so): the hand turns about the line between its
+fingertips. The *pour edge* is the cup's rim point on the d side, e = cup + h a + r (u x a). The
+upright cup is carried to where its pour edge is `POUR_EDGE_BEFORE_CENTRE_M` short of the
+target's centre (marbles leave with a velocity along d) and its bottom `POUR_BOTTOM_CLEARANCE_M`
+above the target's rim; it is then tilted about the pour edge (the edge held in place by
+v = K_LIN (e* - e) + w x (p - e)) while the edge sinks to `POUR_EDGE_ABOVE_RIM_M` above the rim
+(`_edge_height_above_rim`), slowly past `POUR_SLOW_FROM_RAD` where the marbles slide out, to
+`POUR_ANGLE_RAD`; held there for `POUR_DWELL_S`, and tilted back upright. The marbles do not
+collide with the robot (see `world/objects.py`), so the fingers around the mouth never block them.
 """
 
 from __future__ import annotations
@@ -27,36 +42,34 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from lilac_robot.control.base import Command
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.base import GRIPPER_CLOSED, GRIPPER_OPEN, Observation
-from lilac_robot.world import objects
+from lilac_robot.world import objects, rotations
 
 K_LIN: Final[float] = 2.5  # 1/s
 K_ROT: Final[float] = 2.5  # 1/s
 V_MAX: Final[float] = 0.20  # m/s, under the safety filter's 0.25
 V_FINE: Final[float] = 0.08  # m/s near objects (descend, lower)
 W_MAX: Final[float] = 0.8  # rad/s
-W_POUR: Final[float] = 0.6  # rad/s while tilting the cup
+W_POUR: Final[float] = 0.5  # rad/s while tilting the cup ...
+W_POUR_SLOW: Final[float] = 0.15  # ... and past POUR_SLOW_FROM_RAD, where the marbles start to slide out
+POUR_SLOW_FROM_RAD: Final[float] = math.radians(80.0)
 HOVER_M: Final[float] = 0.10  # approach height above the grasp point
 CARRY_BOTTOM_Z_M: Final[float] = 0.20  # carried objects' bottoms clear the bowl on its pedestal (0.16 m)
+LIFT_START_BELOW_M: Final[float] = 0.04  # start lifting when this far below carry height ...
+LIFT_END_BELOW_M: Final[float] = 0.01  # ... and keep lifting until this close to it
 OPEN_WIDTH_M: Final[float] = 0.075
-POUR_ANGLE_RAD: Final[float] = math.radians(135.0)
-POUR_DWELL_S: Final[float] = 2.0
-POUR_LIP_CLEARANCE_M: Final[float] = 0.05  # lowest lip point above the target's rim
-DOWN: Final[Rotation] = Rotation.from_euler("x", math.pi)
-
-
-def _rotation(quat_wxyz: np.ndarray) -> Rotation:
-    w, x, y, z = quat_wxyz
-    return Rotation.from_quat([x, y, z, w])
-
-
-def _yaw(quat_wxyz: np.ndarray) -> float:
-    matrix = _rotation(quat_wxyz).as_matrix()
-    return math.atan2(matrix[1, 0], matrix[0, 0])
+POUR_ANGLE_RAD: Final[float] = math.radians(110.0)
+POUR_DWELL_S: Final[float] = 1.5
+POUR_BOTTOM_CLEARANCE_M: Final[float] = 0.02  # upright cup's bottom above the target's rim at the pour pose
+POUR_EDGE_BEFORE_CENTRE_M: Final[float] = 0.02  # pour edge short of the target's centre (marbles fly on along d)
+POUR_EDGE_ABOVE_RIM_M: Final[float] = 0.05  # tilted past ~70 degrees: the hand hangs this low below the edge
+POUR_WRIST_ALONG_M: Final[float] = 0.20  # tilted to the pour angle, the wrist (link 7) is this far along d from the target ...
+POUR_WRIST_BELOW_EDGE_M: Final[float] = 0.10  # ... and reaches this far below the pour edge
+POUR_EDGE_LOST_M: Final[float] = 0.04  # tilted with the pour edge this far off: level the cup first
+HAND_DOWN: Final[np.ndarray] = np.array([0.0, 1.0, 0.0, 0.0])  # Rx(pi)
 
 
 def _wrap_half_turn(angle: float) -> float:
@@ -69,6 +82,11 @@ def _clip_norm(vector: np.ndarray, limit: float) -> np.ndarray:
     return vector if norm <= limit else vector * (limit / norm)
 
 
+def _hand_down(yaw: float) -> np.ndarray:
+    """Rz(yaw) Rx(pi): hand pointing down, fingers closing along Rz(yaw) y."""
+    return rotations.multiply(rotations.about_z(yaw), HAND_DOWN)
+
+
 @dataclass(frozen=True)
 class Grasp:
     """Where to grasp: TCP position (m), hand yaw psi (rad), expected finger opening when closed (m)."""
@@ -76,6 +94,25 @@ class Grasp:
     point: np.ndarray
     yaw: float
     width: float
+
+
+@dataclass(frozen=True)
+class PourFrame:
+    """Pour geometry of the current observation (base frame).
+
+    Attributes:
+        direction: d, horizontal unit vector the cup's mouth turns to (target towards the base).
+        axis: u = z x d, the tilt axis (horizontal; the fingers close along it).
+        tilt: signed tilt of the cup's axis about u, rad (0 upright, > 0 mouth towards d).
+        edge: the cup's pour edge (rim point on the d side), m.
+        edge_target: where the pour edge goes for the pour, m.
+    """
+
+    direction: np.ndarray
+    axis: np.ndarray
+    tilt: float
+    edge: np.ndarray
+    edge_target: np.ndarray
 
 
 def _closed_on_nothing_below(grasp: Grasp) -> float:
@@ -89,32 +126,70 @@ def _grasp_yaw_near(tcp_yaw: float, finger_axis_yaw: float) -> float:
 
 
 def _hand_yaw(obs: Observation) -> float:
-    """psi with R_tcp = Rz(psi) Rx(pi) (meaningful while the hand points down)."""
-    return _yaw(obs.ee_quat_base)
+    """psi with q_tcp = Rz(psi) Rx(pi) (meaningful while the hand points down)."""
+    return rotations.yaw(obs.ee_quat_base)
+
+
+def _pour_frame(task_id: str, obs: Observation) -> PourFrame:
+    target_name, shape = _POUR_TARGET[task_id]
+    target = np.asarray(obs.object_positions_base[target_name], dtype=float)
+    reach = max(math.hypot(target[0], target[1]), 1e-9)
+    tangent = np.array([-target[1], target[0], 0.0]) / reach  # a sideways pour turns the wrist, not the elbow
+    edge_z = target[2] + shape.height + POUR_EDGE_ABOVE_RIM_M
+    direction = max((-tangent, tangent), key=lambda d: _wrist_clearance(obs, target_name, target + POUR_WRIST_ALONG_M * d, edge_z - POUR_WRIST_BELOW_EDGE_M))
+    axis = np.cross(rotations.Z_AXIS, direction)
+    cup_axis = rotations.rotate(obs.object_quats_base["cup"], rotations.Z_AXIS)
+    tilt = math.atan2(float(cup_axis @ direction), float(cup_axis[2]))
+    cup = np.asarray(obs.object_positions_base["cup"], dtype=float)
+    edge = cup + objects.CUP.height * cup_axis + objects.CUP.outer_radius * np.cross(axis, cup_axis)
+    edge_target = target - POUR_EDGE_BEFORE_CENTRE_M * direction
+    edge_target[2] = target[2] + shape.height + _edge_height_above_rim(tilt)
+    return PourFrame(direction, axis, tilt, edge, edge_target)
+
+
+def _wrist_clearance(obs: Observation, target_name: str, wrist: np.ndarray, wrist_bottom_z: float) -> float:
+    """Horizontal room (m) between the tilted wrist at `wrist` and the nearest neighbour taller than
+    `wrist_bottom_z` (inf when none is): the pour turns its mouth to the side with more room."""
+    room = math.inf
+    for name, (radius, height) in _POUR_OBSTACLES.items():
+        position = np.asarray(obs.object_positions_base[name])
+        if name != target_name and position[2] + height > wrist_bottom_z:
+            room = min(room, float(np.hypot(*(wrist[:2] - position[:2]))) - radius)
+    return room
+
+
+def _edge_height_above_rim(tilt: float) -> float:
+    """Pour edge height above the target's rim at `tilt`, m.
+
+    The cup's wall below the edge hangs over the target's opening; at tilt theta it reaches
+    CUP.height cos(theta) below the edge, so the edge keeps that (plus the bottom clearance) above
+    the rim until the hand's own clearance, POUR_EDGE_ABOVE_RIM_M, is the larger.
+    """
+    return max(POUR_EDGE_ABOVE_RIM_M, POUR_BOTTOM_CLEARANCE_M + objects.CUP.height * math.cos(min(abs(tilt), math.pi / 2)))
 
 
 def _grasp(task_id: str, obs: Observation) -> Grasp:
     carried = _CARRIED[task_id]
     position = np.asarray(obs.object_positions_base[carried], dtype=float)
     quat = np.asarray(obs.object_quats_base[carried], dtype=float)
-    rotation = _rotation(quat)
-    yaw = _yaw(quat)
+    yaw = rotations.yaw(quat)
     hand = _hand_yaw(obs)
     if carried == "banana":  # fingers across the middle segment
-        point = position + rotation.apply([0.0, 0.0, objects.BANANA_RADIUS_M])
+        point = position + rotations.rotate(quat, [0.0, 0.0, objects.BANANA_RADIUS_M])
         return Grasp(point, _grasp_yaw_near(hand, yaw + math.pi / 2), 2 * objects.BANANA_RADIUS_M)
     if carried == "basket":  # the handle bar nearer the robot, fingers across the bar
         handle_x = objects.basket_handle_x()
-        ends = [position + rotation.apply([sign * handle_x, 0.0, objects.BASKET_HANDLE_HEIGHT_M]) for sign in (-1.0, 1.0)]
+        ends = [position + rotations.rotate(quat, [sign * handle_x, 0.0, objects.BASKET_HANDLE_HEIGHT_M]) for sign in (-1.0, 1.0)]
         point = min(ends, key=lambda p: float(np.hypot(p[0], p[1])))
         return Grasp(point, _grasp_yaw_near(hand, yaw), 2 * objects.BASKET_HANDLE_RADIUS_M)
     if carried == "bowl":  # the rim on the bowl's -y side (towards the tray), fingers across the wall
         ring = objects.BOWL.outer_radius - objects.BOWL.wall / 2
         point = position + np.array([0.0, -ring, objects.BOWL.height - 0.012])
         return Grasp(point, _grasp_yaw_near(hand, math.pi / 2), objects.BOWL.wall)
-    # cup: around its body near the top, fingers along base y
-    point = position + rotation.apply([0.0, 0.0, objects.CUP.height - 0.02])
-    return Grasp(point, _grasp_yaw_near(hand, math.pi / 2), 2 * objects.CUP.outer_radius)
+    # cup: around its body near the top, fingers along the pour's tilt axis
+    point = position + rotations.rotate(quat, [0.0, 0.0, objects.CUP.height - 0.02])
+    axis = _pour_frame(task_id, obs).axis
+    return Grasp(point, _grasp_yaw_near(hand, math.atan2(axis[1], axis[0])), 2 * objects.CUP.outer_radius)
 
 
 _CARRIED: Final[dict[str, str]] = {
@@ -123,6 +198,12 @@ _CARRIED: Final[dict[str, str]] = {
     "pick-cereal": "bowl",
     "pour-cereal": "cup",
     "pour-coffee": "cup",
+}
+# The tall objects the tilted wrist could hit: name -> (footprint radius, top above the body origin), m.
+_POUR_OBSTACLES: Final[dict[str, tuple[float, float]]] = {
+    "bowl": (objects.BOWL.outer_radius, objects.BOWL.height),
+    "mug": (objects.MUG.outer_radius + 0.03, objects.MUG.height),
+    "basket": (float(np.hypot(*objects.BASKET_SIZE_M[:2])) / 2, objects.BASKET_HANDLE_HEIGHT_M + objects.BASKET_HANDLE_RADIUS_M),
 }
 _POUR_TARGET: Final[dict[str, tuple[str, objects.ContainerShape]]] = {
     "pour-cereal": ("bowl", objects.BOWL),
@@ -190,59 +271,69 @@ class ScriptedExpert:
         yaw_error = abs(_wrap_half_turn(grasp.yaw - _hand_yaw(obs)))
         at_grasp = np.linalg.norm(grasp.point - tcp) < 0.006 and yaw_error < 0.08
         if at_grasp and obs.gripper_width > _closed_on_nothing_below(grasp):
-            return self._go(obs, "close", grasp.point, self._down(grasp.yaw), GRIPPER_CLOSED, V_FINE)
+            return self._go(obs, "close", grasp.point, _hand_down(grasp.yaw), GRIPPER_CLOSED, V_FINE)
         if obs.gripper_width < OPEN_WIDTH_M:
-            return self._go(obs, "open-gripper", tcp, self._down(grasp.yaw), GRIPPER_OPEN)
+            return self._go(obs, "open-gripper", tcp, _hand_down(grasp.yaw), GRIPPER_OPEN)
         horizontal_error = float(np.hypot(*(grasp.point[:2] - tcp[:2])))
         hover = grasp.point + np.array([0.0, 0.0, HOVER_M])
         if horizontal_error < 0.01 and yaw_error < 0.08 and tcp[2] < hover[2] + 0.02:
-            return self._go(obs, "descend", grasp.point, self._down(grasp.yaw), GRIPPER_OPEN, V_FINE)
+            return self._go(obs, "descend", grasp.point, _hand_down(grasp.yaw), GRIPPER_OPEN, V_FINE)
         if horizontal_error > 0.03 and tcp[2] < hover[2] - 0.03:
             hover = np.array([tcp[0], tcp[1], hover[2]])  # rise before moving sideways
-        return self._go(obs, "approach", hover, self._down(grasp.yaw), GRIPPER_OPEN)
+        return self._go(obs, "approach", hover, _hand_down(grasp.yaw), GRIPPER_OPEN)
 
     def _place_step(self, obs: Observation, grasp: Grasp, held: bool) -> Command:
         tcp = obs.ee_position_base
         if not held and self._placed(obs):
             above = np.array([tcp[0], tcp[1], grasp.point[2] + HOVER_M])
             if tcp[2] < above[2] - 0.01:
-                return self._go(obs, "retreat", above, _rotation(obs.ee_quat_base), GRIPPER_OPEN, V_FINE)
+                return self._go(obs, "retreat", above, obs.ee_quat_base, GRIPPER_OPEN, V_FINE)
             return self._hold(obs, "done", GRIPPER_OPEN)
         if not held:
             if self.phase == "release" and obs.gripper_width < OPEN_WIDTH_M:
                 return self._hold(obs, "release", GRIPPER_OPEN)
             return self._reach_for(obs, grasp)
         target_position, target_yaw = self._place_target(obs)
-        return self._carry(obs, grasp, target_position, target_yaw)
+        yaw_now = rotations.yaw(obs.object_quats_base[self.carried])
+        yaw_offset = 0.0 if target_yaw is None else _wrap_half_turn(target_yaw - yaw_now)
+        hand = rotations.multiply(rotations.about_z(yaw_offset), obs.ee_quat_base)
+        carrying = self._carry(obs, target_position, hand, aligned=abs(yaw_offset) < 0.06)
+        if carrying is not None:
+            return carrying
+        return self._hold(obs, "release", GRIPPER_OPEN)
 
-    def _carry(self, obs: Observation, grasp: Grasp, target: np.ndarray, target_yaw: float | None) -> Command:
-        """Holding: lift, transport at carry height, lower onto `target` (object origin), release."""
+    def _carry(self, obs: Observation, target: np.ndarray, hand_quat: np.ndarray, aligned: bool = True) -> Command | None:
+        """Holding: lift, transport at carry height, lower the carried object's origin onto `target`.
+
+        Lifting has hysteresis: it starts LIFT_START_BELOW_M under the carry height and goes on to
+        LIFT_END_BELOW_M under it, so the sag of a fast transport cannot toggle the two phases.
+        Returns None once the object is at `target` (and `aligned`).
+        """
         tcp = obs.ee_position_base
         position = np.asarray(obs.object_positions_base[self.carried])
-        yaw_now = _yaw(obs.object_quats_base[self.carried])
-        yaw_offset = 0.0 if target_yaw is None else _wrap_half_turn(target_yaw - yaw_now)
-        hand_rotation = Rotation.from_euler("z", yaw_offset) * _rotation(obs.ee_quat_base)
+        carry_z = max(CARRY_BOTTOM_Z_M, target[2])
         horizontal_error = float(np.hypot(*(target[:2] - position[:2])))
-        if horizontal_error > 0.01 or abs(yaw_offset) > 0.06:
-            if position[2] < CARRY_BOTTOM_Z_M - 0.02 and horizontal_error > 0.03:
-                lift = tcp + np.array([0.0, 0.0, CARRY_BOTTOM_Z_M - position[2]])
-                return self._go(obs, "lift", lift, hand_rotation, GRIPPER_CLOSED)
-            goal = tcp + np.r_[target[:2] - position[:2], CARRY_BOTTOM_Z_M - position[2]]
-            return self._go(obs, "transport", goal, hand_rotation, GRIPPER_CLOSED)
-        if position[2] - target[2] > 0.005:
-            return self._go(obs, "lower", tcp + (target - position), hand_rotation, GRIPPER_CLOSED, V_FINE)
-        return self._hold(obs, "release", GRIPPER_OPEN)
+        arrived = horizontal_error < (0.02 if self.phase == "lower" else 0.01)
+        if not arrived or not aligned:
+            below = carry_z - position[2]
+            if horizontal_error > 0.03 and (below > LIFT_START_BELOW_M or (self.phase == "lift" and below > LIFT_END_BELOW_M)):
+                return self._go(obs, "lift", tcp + np.array([0.0, 0.0, below]), hand_quat, GRIPPER_CLOSED)
+            goal = tcp + np.r_[target[:2] - position[:2], below]
+            return self._go(obs, "transport", goal, hand_quat, GRIPPER_CLOSED)
+        if abs(position[2] - target[2]) > 0.005:
+            return self._go(obs, "lower", tcp + (target - position), hand_quat, GRIPPER_CLOSED, V_FINE)
+        return None
 
     def _place_target(self, obs: Observation) -> tuple[np.ndarray, float | None]:
         """Where the carried object's origin goes, and the yaw it should have (None: any)."""
         if self.task_id == "pick-banana":
             basket = np.asarray(obs.object_positions_base["basket"])
             # Released 6 cm above the floor so the hand stays clear of the basket's walls.
-            return basket + np.array([0.0, 0.0, objects.BASKET_WALL_M + 0.06]), _yaw(obs.object_quats_base["basket"])
+            return basket + np.array([0.0, 0.0, objects.BASKET_WALL_M + 0.06]), rotations.yaw(obs.object_quats_base["basket"])
         tray = np.asarray(obs.object_positions_base["tray"])
         top = tray + np.array([0.0, 0.0, objects.TRAY_SIZE_M[2]])
         if self.task_id == "pick-fruit-basket":
-            return top + np.array([0.0, 0.0, 0.012]), _yaw(obs.object_quats_base["tray"])
+            return top + np.array([0.0, 0.0, 0.012]), rotations.yaw(obs.object_quats_base["tray"])
         return top + np.array([0.0, 0.0, 0.008]), None
 
     def _placed(self, obs: Observation) -> bool:
@@ -254,63 +345,56 @@ class ScriptedExpert:
         else:
             host, half = "tray", (objects.TRAY_SIZE_M[0] / 2, objects.TRAY_SIZE_M[1] / 2)
             top = objects.TRAY_SIZE_M[2] + 0.03
-        local = _rotation(obs.object_quats_base[host]).inv().apply(position - np.asarray(obs.object_positions_base[host]))
+        host_quat = obs.object_quats_base[host]
+        local = rotations.rotate(rotations.inverse(host_quat), position - np.asarray(obs.object_positions_base[host]))
         return bool(abs(local[0]) < half[0] and abs(local[1]) < half[1] and local[2] < top)
 
     # ------------------------------------------------------------------ pouring
     def _pour_step(self, obs: Observation, grasp: Grasp, held: bool) -> Command:
-        tcp = obs.ee_position_base
-        cup_rotation = _rotation(obs.object_quats_base["cup"])
-        tilt = math.acos(float(np.clip(cup_rotation.apply([0.0, 0.0, 1.0])[2], -1.0, 1.0)))
-        if self._poured and tilt < math.radians(10.0):
+        frame = _pour_frame(self.task_id, obs)
+        tilted = abs(frame.tilt) > math.radians(5.0)
+        if self._poured and not tilted:
             return self._hold(obs, "done", GRIPPER_CLOSED if held else GRIPPER_OPEN)
-        if not held and tilt < math.radians(20.0):
+        if not held and abs(frame.tilt) < math.radians(20.0):
             return self._reach_for(obs, grasp)
         if self._poured:
-            axis = np.cross(cup_rotation.apply([0.0, 0.0, 1.0]), [0.0, 0.0, 1.0])
-            to_upright = Rotation.from_rotvec(axis / max(float(np.linalg.norm(axis)), 1e-9) * tilt)
-            upright = to_upright * _rotation(obs.ee_quat_base)
-            return self._go(obs, "untilt", tcp, upright, GRIPPER_CLOSED, w_max=W_POUR)
-        target_name, shape = _POUR_TARGET[self.task_id]
-        target = np.asarray(obs.object_positions_base[target_name])
-        rim_z = target[2] + shape.height
-        lip = self._pour_lip(obs, cup_rotation)
-        pour_point = np.array([target[0], target[1], rim_z + POUR_LIP_CLEARANCE_M])
-        if tilt < math.radians(5.0):
-            horizontal_error = float(np.hypot(*(pour_point[:2] - lip[:2])))
-            cup_bottom = np.asarray(obs.object_positions_base["cup"])[2]
-            if horizontal_error > 0.015 or abs(pour_point[2] - lip[2]) > 0.02:
-                if cup_bottom < CARRY_BOTTOM_Z_M - 0.02 and horizontal_error > 0.03:
-                    lift = tcp + np.array([0.0, 0.0, CARRY_BOTTOM_Z_M - cup_bottom])
-                    return self._go(obs, "lift", lift, self._down(grasp.yaw), GRIPPER_CLOSED)
-                return self._go(obs, "transport", tcp + (pour_point - lip), self._down(grasp.yaw), GRIPPER_CLOSED)
-        keep_lip = tcp + (pour_point - lip)
-        if tilt < POUR_ANGLE_RAD - math.radians(5.0) and self._pour_steps == 0:
-            tilted = Rotation.from_euler("x", POUR_ANGLE_RAD - tilt) * _rotation(obs.ee_quat_base)
-            return self._go(obs, "tilt", keep_lip, tilted, GRIPPER_CLOSED, w_max=W_POUR)
+            return self._tilt_about_edge(obs, frame, 0.0, "untilt")
+        edge_error = float(np.linalg.norm(frame.edge_target - frame.edge))
+        if tilted and edge_error > POUR_EDGE_LOST_M:  # tilted away from the pour pose: level the cup first
+            return self._go(obs, "untilt", obs.ee_position_base, self._upright_hand(obs, frame), GRIPPER_CLOSED, w_max=W_POUR)
+        if not tilted and self.phase not in ("tilt", "pour"):
+            cup_target = frame.edge_target - objects.CUP.outer_radius * frame.direction
+            cup_target[2] -= objects.CUP.height
+            carrying = self._carry(obs, cup_target, self._upright_hand(obs, frame))
+            if carrying is not None:
+                return carrying
+        if frame.tilt < POUR_ANGLE_RAD - math.radians(3.0) and self._pour_steps == 0:
+            return self._tilt_about_edge(obs, frame, POUR_ANGLE_RAD, "tilt")
         self._pour_steps += 1
         if self._pour_steps >= POUR_DWELL_S * self.control_rate_hz:
             self._poured = True
-        return self._go(obs, "pour", keep_lip, _rotation(obs.ee_quat_base), GRIPPER_CLOSED)
+        return self._tilt_about_edge(obs, frame, POUR_ANGLE_RAD, "pour")
 
     @staticmethod
-    def _pour_lip(obs: Observation, cup_rotation: Rotation) -> np.ndarray:
-        """Lowest point of the cup's rim (where marbles leave), or the mouth centre when upright."""
-        axis = cup_rotation.apply([0.0, 0.0, 1.0])
-        mouth = np.asarray(obs.object_positions_base["cup"]) + axis * objects.CUP.height
-        downhill = np.array([0.0, 0.0, -1.0]) + axis[2] * axis
-        norm = float(np.linalg.norm(downhill))
-        return mouth if norm < 1e-6 else mouth + objects.CUP.inner_radius * downhill / norm
+    def _upright_hand(obs: Observation, frame: PourFrame) -> np.ndarray:
+        """Hand pointing down, fingers along the tilt axis, at the yaw nearest the hand's own."""
+        untilted = rotations.multiply(rotations.from_axis_angle(frame.axis, -frame.tilt), obs.ee_quat_base)
+        return _hand_down(_grasp_yaw_near(rotations.yaw(untilted), math.atan2(frame.axis[1], frame.axis[0])))
+
+    def _tilt_about_edge(self, obs: Observation, frame: PourFrame, angle: float, phase: str) -> Command:
+        """Turn the hand to `angle` about the tilt axis while the pour edge stays at its target."""
+        hand_target = rotations.multiply(rotations.from_axis_angle(frame.axis, angle), self._upright_hand(obs, frame))
+        w_max = W_POUR_SLOW if abs(frame.tilt) > POUR_SLOW_FROM_RAD else W_POUR
+        angular = _clip_norm(K_ROT * rotations.rotvec(rotations.multiply(hand_target, rotations.inverse(obs.ee_quat_base))), w_max)
+        linear = K_LIN * (frame.edge_target - frame.edge) + np.cross(angular, obs.ee_position_base - frame.edge)
+        self.phase = phase
+        return Command(twist_base=np.concatenate([_clip_norm(linear, V_MAX), angular]), gripper=GRIPPER_CLOSED)
 
     # ------------------------------------------------------------------ control law
-    @staticmethod
-    def _down(yaw: float) -> Rotation:
-        return Rotation.from_euler("z", yaw) * DOWN
-
-    def _go(self, obs: Observation, phase: str, position: np.ndarray, rotation: Rotation, gripper: float, v_max: float = V_MAX, w_max: float = W_MAX) -> Command:
+    def _go(self, obs: Observation, phase: str, position: np.ndarray, quat: np.ndarray, gripper: float, v_max: float = V_MAX, w_max: float = W_MAX) -> Command:
         self.phase = phase
         linear = _clip_norm(K_LIN * (np.asarray(position) - obs.ee_position_base), v_max)
-        angular = _clip_norm(K_ROT * (rotation * _rotation(obs.ee_quat_base).inv()).as_rotvec(), w_max)
+        angular = _clip_norm(K_ROT * rotations.rotvec(rotations.multiply(quat, rotations.inverse(obs.ee_quat_base))), w_max)
         return Command(twist_base=np.concatenate([linear, angular]), gripper=gripper)
 
     def _hold(self, obs: Observation, phase: str, gripper: float) -> Command:

@@ -332,6 +332,8 @@ class World:
         self._free_dof = {name: self.model.jnt_dofadr[self.model.joint(f"{name}_free").id] for name in self._free_qpos}
         marble_qpos = [self._free_qpos[objects.marble_name(i)] for i in range(objects.NUM_MARBLES)]
         self._marble_position_index = np.array(marble_qpos)[:, None] + np.arange(3)
+        marble_dof = [self._free_dof[objects.marble_name(i)] for i in range(objects.NUM_MARBLES)]
+        self._marble_velocity_index = np.array(marble_dof)[:, None] + np.arange(3)
         # Per body: is it the arm or hand (fingers excluded), is it any part of the robot.
         self._is_arm_body = np.zeros(self.model.nbody, dtype=bool)
         self._is_arm_body[[self.model.body(n).id for n in ARM_BODIES if not n.endswith("finger")]] = True
@@ -452,6 +454,10 @@ class World:
     def marble_positions(self) -> np.ndarray:
         """(NUM_MARBLES, 3) marble centres, m, base frame."""
         return self.data.qpos[self._marble_position_index]
+
+    def marble_speeds(self) -> np.ndarray:
+        """(NUM_MARBLES,) speeds of the marble centres, m/s."""
+        return np.linalg.norm(self.data.qvel[self._marble_velocity_index], axis=1)
 
     def body_id(self, name: str) -> int:
         return self._body_ids[name]

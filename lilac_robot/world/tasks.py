@@ -11,8 +11,13 @@ Success (all "resting" objects: not held by the grasp assist and slower than 0.0
 | pick-banana        | the banana rests inside the basket's walls, above its floor                |
 | pick-fruit-basket  | the basket rests upright on the tray, its centre over the tray             |
 | pick-cereal        | the bowl rests upright on the tray, centre over it; pedestal never toppled |
-| pour-cereal        | >= 60% of the marbles are inside the bowl                                  |
-| pour-coffee        | >= 60% of the marbles are inside the mug                                   |
+| pour-cereal        | >= 60% of the marbles were poured into the bowl and rest there             |
+| pour-coffee        | >= 60% of the marbles were poured into the mug and rest there              |
+
+A marble counts as *poured* into a container when its centre lies inside the container's interior
+(container frame: radial distance < inner radius, 0 < height < rim height) AND outside the cup's
+interior (the same test in the cup's frame): a cup full of marbles held over, or lowered into, the
+target is not a pour. It *rests* there when its speed is below `MARBLE_RESTING_SPEED_M_S`.
 
 Failure causes (`FAILURE_CAUSES`), the first one that happens is reported:
 
@@ -21,8 +26,8 @@ Failure causes (`FAILURE_CAUSES`), the first one that happens is reported:
 * `collision`: the arm or hand (not the fingers) touches the table or any object, or an object
   the task does not involve has been pushed more than 5 cm from where it started;
 * `pedestal-toppled`: (pick-cereal, pour-cereal) the pedestal tilted more than 30 degrees;
-* `spilled`: (pour tasks) so many marbles lie outside the cup and the target that 60% can no
-  longer end inside it;
+* `spilled`: (pour tasks) so many marbles lie low (centre < 3.8 cm above the table top) outside
+  both the cup and the target that 60% can no longer be poured;
 * `timeout`: the time limit (`Task.time_limit_s`) passed without success.
 """
 
@@ -42,6 +47,9 @@ from lilac_robot.world.scene import World
 FAILURE_CAUSES: Final[tuple[str, ...]] = ("object-dropped", "collision", "pedestal-toppled", "spilled", "timeout")
 MARBLE_FRACTION_FOR_SUCCESS: Final[float] = 0.6
 RESTING_SPEED_M_S: Final[float] = 0.03
+# Frictionless marbles (see objects.add_marbles) keep sliding at 1-2 cm/s on a container's flat
+# floor long after they landed; a falling or bouncing marble moves at > 0.3 m/s.
+MARBLE_RESTING_SPEED_M_S: Final[float] = 0.05
 LIFTED_M: Final[float] = 0.03
 PUSHED_M: Final[float] = 0.05
 TOPPLED_RAD: Final[float] = math.radians(30.0)
@@ -100,11 +108,23 @@ def resting_on_tray(world: World, name: str) -> bool:
 
 
 def marbles_inside(world: World, container: str, shape: objects.ContainerShape) -> np.ndarray:
-    """Boolean mask of the marbles whose centres are inside `container`'s walls, below its rim."""
+    """(NUM_MARBLES,) mask: centre inside `container`'s interior cylinder (radius < inner radius,
+    0 < local z < rim height, in the container's own frame, whatever its pose)."""
     position, quat = world.object_pose(container)
     local = (world.marble_positions() - position) @ _rotation(quat)
     radial_squared = local[:, 0] ** 2 + local[:, 1] ** 2
-    return (radial_squared < shape.inner_radius**2) & (local[:, 2] > 0.0) & (local[:, 2] < shape.height + objects.MARBLE_RADIUS_M)
+    return (radial_squared < shape.inner_radius**2) & (local[:, 2] > 0.0) & (local[:, 2] < shape.height)
+
+
+def marbles_poured(world: World, target: str, shape: objects.ContainerShape) -> np.ndarray:
+    """(NUM_MARBLES,) mask: inside `target`'s interior and not inside the cup's."""
+    return marbles_inside(world, target, shape) & ~marbles_inside(world, "cup", objects.CUP)
+
+
+def poured_and_resting(world: World, target: str, shape: objects.ContainerShape) -> bool:
+    """At least `MARBLE_FRACTION_FOR_SUCCESS` of the marbles were poured into `target` and rest there."""
+    resting = world.marble_speeds() < MARBLE_RESTING_SPEED_M_S
+    return bool((marbles_poured(world, target, shape) & resting).mean() >= MARBLE_FRACTION_FOR_SUCCESS)
 
 
 @dataclass(frozen=True)
@@ -131,7 +151,7 @@ TASK_SPECS: Final[dict[str, TaskSpec]] = {
             "cup",
             ("cup", "bowl"),
             40.0,
-            lambda w: marbles_inside(w, "bowl", objects.BOWL).mean() >= MARBLE_FRACTION_FOR_SUCCESS,
+            lambda w: poured_and_resting(w, "bowl", objects.BOWL),
             target_container=("bowl", objects.BOWL),
             watches_pedestal=True,
         ),
@@ -140,7 +160,7 @@ TASK_SPECS: Final[dict[str, TaskSpec]] = {
             "cup",
             ("cup", "mug"),
             40.0,
-            lambda w: marbles_inside(w, "mug", objects.MUG).mean() >= MARBLE_FRACTION_FOR_SUCCESS,
+            lambda w: poured_and_resting(w, "mug", objects.MUG),
             target_container=("mug", objects.MUG),
         ),
     )
@@ -203,7 +223,7 @@ class Task:
 
     def _spilled(self, world: World) -> bool:
         name, shape = self.spec.target_container
-        retained = marbles_inside(world, name, shape) | marbles_inside(world, "cup", objects.CUP)
+        retained = marbles_inside(world, name, shape) | marbles_inside(world, "cup", objects.CUP)  # poured or in the cup
         airborne = world.marble_positions()[:, 2] > LIFTED_M + objects.MARBLE_RADIUS_M
         could_still_succeed = (retained | airborne).mean()
         return could_still_succeed < MARBLE_FRACTION_FOR_SUCCESS

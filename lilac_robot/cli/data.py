@@ -20,6 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     generate.add_argument("--corrections-per-intent", type=int, default=None,
                           help="correction episodes per correction id (default: 2 x demos-per-task)")
     generate.add_argument("--utterances-per-episode", type=int, default=4, help="phrasings sampled per episode (default: 4)")
+    generate.add_argument("--perturb", type=float, default=None,
+                          help="fraction of the expert's free-space steps pushed off its path in short bursts, so the data "
+                               "holds its recoveries (DART-style; 0 = none; default: data.generate.DEFAULT_PERTURB)")
     generate.add_argument("--out", type=Path, required=True, help="new dataset folder to write")
     generate.add_argument("--seed", type=int, default=0, help="master seed for scenes and sampling (default: 0)")
     generate.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of CPUs)")
@@ -58,6 +61,8 @@ def _generate(args: argparse.Namespace) -> int:
     if args.workers is not None:
         require_positive("workers", args.workers)
     seed = require_seed(args.seed)
+    if args.perturb is not None and not 0.0 <= args.perturb < 1.0:
+        raise UserInputError(f"--perturb is a fraction of steps in [0, 1), got {args.perturb}; use e.g. 0.2, or 0 for none")
     _require_new_output(args.out)
     from lilac_robot.data.generate import GenerationPlan, generate_dataset
 
@@ -67,6 +72,7 @@ def _generate(args: argparse.Namespace) -> int:
         corrections_per_intent=corrections,
         utterances_per_episode=args.utterances_per_episode,
         seed=seed,
+        **({} if args.perturb is None else {"perturb": args.perturb}),
     )
     counts = generate_dataset(plan, args.out, workers=args.workers)
     print(

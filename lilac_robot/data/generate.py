@@ -13,6 +13,24 @@ The work is split into jobs, one per task demonstration. A job
    A motion the safety filter had to clip at the workspace boundary is discarded and another
    start state drawn.
 
+Perturbed demonstrations (DART for latent actions, after Laskey et al. 2017). With
+`perturb` = f > 0, the expert's executed motion is pushed off its path in short bursts: while the
+expert is in a free-space phase (`PERTURB_PHASES`: nothing in or near the fingers can be knocked
+over), a burst starts at each step between bursts with probability f / ((1 - f) L), L the mean
+burst length in steps, lasts
+U(`PERTURB_BURST_S`) s and adds a constant twist n to the expert's command,
+
+    n = (s * u, 0, 0, w)      s ~ U(PERTURB_SPEED_M_S) m/s, u a uniform unit vector in R^3,
+                              w ~ U(-PERTURB_YAW_RAD_S, PERTURB_YAW_RAD_S) rad/s about base z,
+
+so on average a fraction f of the free-space steps are perturbed (bursts of mean L steps
+separated by gaps of mean 1/p steps). The expert re-plans from every observation, so the steps after a burst are its recovery from an off-path state: exactly the
+states a person steering a 2-D control space drifts into, which the unperturbed demonstrations
+never visit. The burst steps themselves show the push, not the expert: their row indices are
+stored as `metadata["perturbed_steps"]` ([[start, stop), ...]) and training leaves them out
+(`models.samples`). Perturbation draws come from their own generator, so `perturb = 0` gives
+exactly the unperturbed dataset.
+
 Corrections are spread round-robin over the demonstrations that can host them. Every episode
 gets `utterances_per_episode` phrasings of its intent (`data.annotations`). All randomness of a
 job comes from numpy generators seeded with (seed, task index, demonstration index), so a dataset
@@ -46,6 +64,11 @@ from lilac_robot.world.objects import TRACKED_OBJECTS
 IN_BETWEEN_SOURCE_TASKS: dict[str, tuple[str, ...]] = {"lower-bowl": ("pick-cereal",), "tilt-cup": tuple(POUR_TARGET)}
 MAX_START_ATTEMPTS = 6
 MIN_CORRECTION_STEPS = 5
+PERTURB_PHASES: tuple[str, ...] = ("approach", "lift", "transport")
+PERTURB_BURST_S: tuple[float, float] = (0.3, 0.8)
+PERTURB_SPEED_M_S: tuple[float, float] = (0.04, 0.10)
+PERTURB_YAW_RAD_S = 0.3
+DEFAULT_PERTURB = 0.0
 
 
 @dataclass(frozen=True)
@@ -60,11 +83,40 @@ class GenerationPlan:
     control_rate_hz: float = 10.0
     max_task_steps: int = 900
     max_attempts: int = 2
+    perturb: float = DEFAULT_PERTURB
 
     def correction_intents(self) -> tuple[str, ...]:
         """The pure corrections, plus each in-between one whose source task is planned."""
         in_between = tuple(i for i, sources in IN_BETWEEN_SOURCE_TASKS.items() if set(sources) & set(self.tasks))
         return CORRECTION_IDS + in_between
+
+
+class Perturbation:
+    """The burst schedule of the module docstring for one demonstration attempt."""
+
+    def __init__(self, fraction: float, control_rate_hz: float, rng: np.random.Generator) -> None:
+        mean_burst_steps = 0.5 * sum(PERTURB_BURST_S) * control_rate_hz
+        self.start_probability = min(1.0, fraction / ((1.0 - fraction) * mean_burst_steps)) if fraction > 0 else 0.0
+        self.control_rate_hz = control_rate_hz
+        self.rng = rng
+        self.remaining_steps = 0
+        self.twist_base = np.zeros(6)
+        self.bursts: list[list[int]] = []
+
+    def twist(self, step: int, phase: str) -> np.ndarray | None:
+        """The push (m/s, rad/s, base frame) to add at `step`, or None when there is none."""
+        if self.remaining_steps == 0 and phase in PERTURB_PHASES and self.rng.random() < self.start_probability:
+            self.remaining_steps = max(1, int(round(self.rng.uniform(*PERTURB_BURST_S) * self.control_rate_hz)))
+            direction = self.rng.normal(size=3)
+            direction /= max(float(np.linalg.norm(direction)), 1e-9)
+            linear = self.rng.uniform(*PERTURB_SPEED_M_S) * direction
+            self.twist_base = np.concatenate([linear, [0.0, 0.0, self.rng.uniform(-PERTURB_YAW_RAD_S, PERTURB_YAW_RAD_S)]])
+            self.bursts.append([step, step])
+        if self.remaining_steps == 0:
+            return None
+        self.remaining_steps -= 1
+        self.bursts[-1][1] = step + 1
+        return self.twist_base
 
 
 @dataclass(frozen=True)
@@ -149,16 +201,19 @@ class _Worker:
             observation = robot.reset(seed)
             expert = ScriptedExpert(job.task)
             expert.reset(observation)
+            perturbation = Perturbation(self.plan.perturb, self.plan.control_rate_hz,
+                                        np.random.default_rng([self.plan.seed, job.task_index, job.demo_index, attempt, 1]))
             observations, grippers, snapshots, phases = [observation], [], [], []
             gripper = 0.0
-            for _ in range(self.plan.max_task_steps):
+            for step in range(self.plan.max_task_steps):
                 snapshots.append(_Snapshot(self.world.get_state(), observation, gripper, self.world.grasp.held_object))
                 command = expert.act(observation)
                 if expert.done:
                     break
                 phases.append(str(expert.phase))
                 gripper = float(command.gripper)
-                robot.command(command.twist_base, gripper)
+                push = perturbation.twist(step, phases[-1])
+                robot.command(command.twist_base if push is None else np.asarray(command.twist_base) + push, gripper)
                 grippers.append(gripper)
                 observation = robot.observe()
                 observations.append(observation)
@@ -176,6 +231,7 @@ class _Worker:
             "success": success,
             "failure_cause": status.failure_cause,
             "phase_starts": _phase_starts(phases),
+            "perturbed_steps": perturbation.bursts,
         }
         episode = episode_from_observations(
             observations, grippers, intent=job.task, source="expert", control_rate_hz=self.plan.control_rate_hz,

@@ -17,6 +17,7 @@ import torch
 from lilac_robot.data.episode import Episode
 from lilac_robot.errors import UserInputError
 from lilac_robot.language.encoder import DEFAULT_ENCODER, shared_encoder
+from lilac_robot.models.features import LEGACY_STATE_FEATURES
 from lilac_robot.models.networks import ImitationPolicy
 from lilac_robot.models.quality import HeldOut, imitation_quality, latent_quality
 from lilac_robot.models.runs import Run
@@ -29,7 +30,8 @@ def assess_run(run: Run, episodes: Sequence[Episode], where: str, seed: int = 0)
     missing = sorted({n for n in object_names for e in episodes if n not in e.object_names})
     if missing:
         raise UserInputError(f"{where} does not track {missing[0]!r}, which the run's state needs; evaluate on a dataset of the same scene")
-    samples = build_samples(episodes, str(run.config["action_space"]), object_names, need_language=run.kind != "nolang", where=where)
+    samples = build_samples(episodes, str(run.config["action_space"]), object_names, need_language=run.kind != "nolang", where=where,
+                            state_features=str(run.config.get("state_features", LEGACY_STATE_FEATURES)))
     embedding_rows = np.zeros(len(samples.utterances) + 1, dtype=int)
     if samples.utterances:
         name = run.config.get("encoder", DEFAULT_ENCODER)

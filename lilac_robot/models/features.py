@@ -2,14 +2,21 @@
 
     s = [ q (7, rad) | p_tcp (3, m) | r6(R_tcp) (6) | w_gripper (1, m) | p_obj_1 .. p_obj_N (3 each, m) ]
 
-All positions are in the robot's base frame. The tool orientation enters as its rotation matrix's
+All positions are in the robot's base frame, and with `state_features="tcp-relative"` (what
+`lilac train` uses) each object enters as its offset from the TCP, p_obj - p_tcp (m, base frame),
+instead of its absolute position. The offset is what the expert's motion depends on (approach =
+move along the offset), and one demonstration sweeps it over a whole range of values, whereas an
+absolute object position is a single value per scene: with 10 scenes per task, an unseen scene
+put every state 2.5-4 standard deviations from the nearest training state (normalised, 38-D) and
+the learned control spaces lost half of the wanted approach motion. Runs written before the
+option existed have no `state_features` in their config and read as "absolute". The tool orientation enters as its rotation matrix's
 first two columns, r6(R) = [R[:, 0], R[:, 1]] (Zhou et al. 2019): unlike a quaternion it is
 continuous and unique (q and -q are the same rotation), so nearby poses give nearby states.
 Objects enter in the order `object_names` (a run stores the order it was trained with; normally
 `lilac_robot.world.objects.TRACKED_OBJECTS`). D = 17 + 3 N.
 
-Signatures others call: `state_vector(observation, object_names) -> (D,)` and
-`episode_states(episode, object_names=None) -> (T, D)`, float64.
+Signatures others call: `state_vector(observation, object_names, state_features="absolute") -> (D,)`
+and `episode_states(episode, object_names=None, state_features="absolute") -> (T, D)`, float64.
 """
 
 from __future__ import annotations
@@ -22,6 +29,15 @@ from lilac_robot.data.episode import Episode
 from lilac_robot.robot.base import Observation
 
 PROPRIO_DIM = 17  # 7 joints + 3 position + 6 orientation + 1 gripper
+STATE_FEATURES: tuple[str, ...] = ("absolute", "tcp-relative")
+DEFAULT_STATE_FEATURES = "tcp-relative"
+LEGACY_STATE_FEATURES = "absolute"  # what a run config without the key was trained with
+
+
+def check_state_features(state_features: str) -> None:
+    """ValueError unless `state_features` is one of `STATE_FEATURES`."""
+    if state_features not in STATE_FEATURES:
+        raise ValueError(f"unknown state features {state_features!r}; choose one of: {', '.join(STATE_FEATURES)}")
 
 
 def state_dim(num_objects: int) -> int:
@@ -50,8 +66,9 @@ def _rotation_6d_one(quat_wxyz: np.ndarray) -> tuple[float, ...]:
     )
 
 
-def state_vector(observation: Observation, object_names: Sequence[str]) -> np.ndarray:
+def state_vector(observation: Observation, object_names: Sequence[str], state_features: str = "absolute") -> np.ndarray:
     """The (D,) state of one observation; KeyError naming an object the observation lacks."""
+    check_state_features(state_features)
     state = np.empty(state_dim(len(object_names)))
     state[0:7] = observation.joint_positions
     state[7:10] = observation.ee_position_base
@@ -62,24 +79,30 @@ def state_vector(observation: Observation, object_names: Sequence[str]) -> np.nd
         if name not in positions:
             raise KeyError(f"the observation has no position for object {name!r}, which the model's state needs")
         state[PROPRIO_DIM + 3 * i : PROPRIO_DIM + 3 * i + 3] = positions[name]
+    if state_features == "tcp-relative":
+        state[PROPRIO_DIM:] -= np.tile(state[7:10], len(object_names))
     return state
 
 
-def episode_states(episode: Episode, object_names: Sequence[str] | None = None) -> np.ndarray:
+def episode_states(episode: Episode, object_names: Sequence[str] | None = None, state_features: str = "absolute") -> np.ndarray:
     """The (T, D) states of every step of `episode`, objects in `object_names` (default: the episode's)."""
+    check_state_features(state_features)
     names = tuple(episode.object_names if object_names is None else object_names)
     missing = [n for n in names if n not in episode.object_names]
     if missing:
         raise KeyError(f"the episode tracks no object {missing[0]!r}, which the model's state needs")
     columns = [episode.object_names.index(n) for n in names]
-    objects = np.asarray(episode.object_positions, dtype=float)[:, columns, :].reshape(episode.num_steps, 3 * len(names))
+    objects = np.asarray(episode.object_positions, dtype=float)[:, columns, :]
+    tcp = np.asarray(episode.ee_position, dtype=float)
+    if state_features == "tcp-relative":
+        objects = objects - tcp[:, None, :]
     return np.concatenate(
         [
             np.asarray(episode.joint_positions, dtype=float),
-            np.asarray(episode.ee_position, dtype=float),
+            tcp,
             rotation_6d(episode.ee_quat),
             np.asarray(episode.gripper_width, dtype=float).reshape(-1, 1),
-            objects,
+            objects.reshape(episode.num_steps, 3 * len(names)),
         ],
         axis=1,
     )

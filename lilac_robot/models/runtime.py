@@ -35,7 +35,7 @@ from lilac_robot.language.gates import AlphaGate, TableGate, read_alpha_table
 from lilac_robot.language.prompt_gate import PromptBackend, PromptGate
 from lilac_robot.language.utterance import screen_utterance
 from lilac_robot.errors import UserInputError
-from lilac_robot.models.features import state_vector
+from lilac_robot.models.features import LEGACY_STATE_FEATURES, state_vector
 from lilac_robot.models.networks import LATENT_KINDS, UNIT_EPS, ImitationPolicy, LatentActionModel
 from lilac_robot.models.runs import Run, load_run
 from lilac_robot.robot.base import Observation
@@ -252,6 +252,7 @@ class _LanguageRuntime:
         self.action_space: str = str(run.config["action_space"])
         self.control_rate_hz: float = float(run.config["control_rate_hz"])
         self.object_names: tuple[str, ...] = tuple(run.config["object_names"])
+        self.state_features: str = str(run.config.get("state_features", LEGACY_STATE_FEATURES))
         self.index = run.index
         self.parser = UtteranceParser(run.index, gate, encoder)
         self._state_mean = run.normalization.state_mean.astype(np.float32)
@@ -280,7 +281,7 @@ class _LanguageRuntime:
 
     def normalised_state(self, observation: Observation) -> np.ndarray:
         """(D,) float32 (s - mean) / std of an observation."""
-        return (state_vector(observation, self.object_names).astype(np.float32) - self._state_mean) * self._state_inv_std
+        return (state_vector(observation, self.object_names, self.state_features).astype(np.float32) - self._state_mean) * self._state_inv_std
 
     def language_of(self, parse: ParseResult | None) -> tuple[np.ndarray, float]:
         """(exemplar embedding (L,), alpha) of an accepted parse; ValueError otherwise."""

@@ -4,6 +4,10 @@ episode's utterances (each a row of the run's exemplar index).
 Every step of an episode is paired, at each epoch, with one of its episode's utterances drawn
 uniformly (the annotators' paraphrases all describe the whole demonstration); the utterance
 supplies the language embedding and, during training, its alpha *label*.
+
+Steps a generator marked as pushed off the expert's path (`metadata["perturbed_steps"]`, see
+`data.generate`) are left out: their actions show the push, not the expert; the recovery that
+follows each push is kept.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import numpy as np
 
 from lilac_robot.data.episode import ACTION_DIMS, Episode
 from lilac_robot.errors import UserInputError
-from lilac_robot.models.features import episode_states
+from lilac_robot.models.features import LEGACY_STATE_FEATURES, episode_states
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +51,14 @@ class Samples:
         return np.array([self.episodes_utterances[e][p] for e, p in zip(episodes, picks)], dtype=int)
 
 
+def unperturbed_steps(episode: Episode) -> np.ndarray:
+    """(T,) bool: True for the steps outside the episode's `perturbed_steps` [start, stop) ranges."""
+    keep = np.ones(episode.num_steps, dtype=bool)
+    for start, stop in episode.metadata.get("perturbed_steps", ()):  # type: ignore[union-attr]
+        keep[int(start) : int(stop)] = False
+    return keep
+
+
 def check_action_space(episodes: Sequence[Episode], action_space: str, where: str) -> None:
     """One sentence unless `action_space` is known and `episodes` carry (non-zero, finite) actions in it."""
     if action_space not in ACTION_DIMS:
@@ -66,8 +78,10 @@ def check_action_space(episodes: Sequence[Episode], action_space: str, where: st
         raise UserInputError(f"{where} has no {action_space} motion (every action is zero); pick the other --action-space")
 
 
-def build_samples(episodes: Sequence[Episode], action_space: str, object_names: Sequence[str], need_language: bool, where: str = "the dataset") -> Samples:
-    """Stack `episodes` into `Samples`; episodes without utterances are skipped when language is needed."""
+def build_samples(episodes: Sequence[Episode], action_space: str, object_names: Sequence[str], need_language: bool, where: str = "the dataset",
+                  state_features: str = LEGACY_STATE_FEATURES) -> Samples:
+    """Stack `episodes` into `Samples` (states as `features.episode_states(..., state_features)`);
+    episodes without utterances are skipped when language is needed."""
     check_action_space(episodes, action_space, where)
     utterance_rows: dict[str, int] = {}
     intents: list[str] = []
@@ -86,14 +100,15 @@ def build_samples(episodes: Sequence[Episode], action_space: str, object_names: 
             elif intents[utterance_rows[utterance.text]] != utterance.intent:
                 log.warning("utterance %r names both %s and %s; keeping %s", utterance.text, intents[utterance_rows[utterance.text]], utterance.intent, intents[utterance_rows[utterance.text]])
             rows.append(utterance_rows[utterance.text])
-        episode_states_array = episode_states(episode, object_names)
+        episode_states_array = episode_states(episode, object_names, state_features)
         if not np.all(np.isfinite(episode_states_array)):
             raise UserInputError(f"a {episode.intent} episode of {where} has NaN or infinite state values; fix or regenerate the dataset")
+        keep = unperturbed_steps(episode)
         per_episode.append(np.array(sorted(set(rows)), dtype=int))
-        states.append(episode_states_array)
-        actions.append(np.asarray(episode.actions(action_space), dtype=float))
-        gripper.append(np.asarray(episode.gripper_command, dtype=float).reshape(-1))
-        episode_of_step.append(np.full(episode.num_steps, len(per_episode) - 1))
+        states.append(episode_states_array[keep])
+        actions.append(np.asarray(episode.actions(action_space), dtype=float)[keep])
+        gripper.append(np.asarray(episode.gripper_command, dtype=float).reshape(-1)[keep])
+        episode_of_step.append(np.full(int(keep.sum()), len(per_episode) - 1))
     if not states or sum(len(s) for s in states) == 0:
         raise UserInputError(f"{where} has no steps to train on{' with utterances' if need_language else ''}; generate or import demonstrations first")
     return Samples(

@@ -37,7 +37,7 @@ from lilac_robot.io import atomic_directory, write_json_atomic
 from lilac_robot.language.encoder import DEFAULT_ENCODER, shared_encoder
 from lilac_robot.language.exemplars import DISTRACTORS, ExemplarIndex, choose_threshold
 from lilac_robot.language.gates import GATE_NAMES, LearnedGate
-from lilac_robot.models.features import state_dim
+from lilac_robot.models.features import DEFAULT_STATE_FEATURES, PROPRIO_DIM, STATE_FEATURES, state_dim
 from lilac_robot.models.networks import MODEL_KINDS, ImitationPolicy, LatentActionModel, ModelConfig, build_model
 from lilac_robot.models.normalization import Normalization
 from lilac_robot.models.quality import HeldOut, imitation_quality, latent_quality
@@ -69,6 +69,7 @@ class TrainConfig:
     encoder: str = DEFAULT_ENCODER
     gate: str = "learned"
     threads: int = 1
+    state_features: str = DEFAULT_STATE_FEATURES
 
     def validate(self) -> None:
         """One sentence per bad setting."""
@@ -78,6 +79,8 @@ class TrainConfig:
             raise UserInputError(f"unknown action space {self.action_space!r}; choose one of: {', '.join(ACTION_DIMS)}")
         if self.schedule not in SCHEDULES:
             raise UserInputError(f"unknown schedule {self.schedule!r}; choose one of: {', '.join(SCHEDULES)}")
+        if self.state_features not in STATE_FEATURES:
+            raise UserInputError(f"unknown state features {self.state_features!r}; choose one of: {', '.join(STATE_FEATURES)}")
         if self.gate not in GATE_NAMES:
             raise UserInputError(f"unknown gate {self.gate!r}; choose one of: {', '.join(GATE_NAMES)}")
         for name in ("epochs", "batch_size", "hidden_dim", "threads"):
@@ -142,6 +145,9 @@ class Trainer:
         self.dart_state_columns = moved
         self.dart_state_inv_std = torch.as_tensor(1.0 / normalization.state_std[moved], dtype=torch.float32)
         width = moved.stop - moved.start
+        # With tcp-relative object features a TCP displacement moves every object offset by its negative.
+        self.dart_offsets_follow = config.action_space == "ee-delta" and config.state_features == "tcp-relative"
+        self.dart_offset_inv_std = torch.as_tensor(1.0 / normalization.state_std[PROPRIO_DIM:], dtype=torch.float32)
         self.dart_action_inv_scale = torch.as_tensor(1.0 / normalization.action_scale[:width], dtype=torch.float32)
 
     def _draw(self, steps: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -170,6 +176,8 @@ class Trainer:
             delta = torch.randn(states.shape[0], columns.stop - columns.start) * self.config.dart_sigma
             states = states.clone()
             states[:, columns] += delta * self.dart_state_inv_std
+            if self.dart_offsets_follow:
+                states[:, PROPRIO_DIM:] -= delta.repeat(1, self.dart_offset_inv_std.shape[0] // 3) * self.dart_offset_inv_std
             actions = actions.clone()
             actions[:, : delta.shape[1]] -= DART_RETURN_GAIN * delta * self.dart_action_inv_scale
         predicted, gripper_logit = self.model(states, language, alpha)
@@ -277,7 +285,8 @@ def train(episodes: Sequence[Episode], config: TrainConfig, out_dir: Path, *, da
     rates = {float(e.control_rate_hz) for e in episodes}
     if len(rates) != 1:
         raise UserInputError(f"the episodes of {dataset_name or 'the dataset'} have control rates {sorted(rates)} Hz; train on episodes of one rate")
-    samples = build_samples(episodes, config.action_space, object_names, need_language=config.model != "nolang", where=dataset_name or "the dataset")
+    samples = build_samples(episodes, config.action_space, object_names, need_language=config.model != "nolang", where=dataset_name or "the dataset",
+                            state_features=config.state_features)
     train_episodes, val_episodes = split_episodes([episodes[i] for i in _kept_episodes(episodes, config)], config.val_fraction, config.seed)
     train_steps = np.flatnonzero(np.isin(samples.episode_of_step, train_episodes))
     val_steps = np.flatnonzero(np.isin(samples.episode_of_step, val_episodes))
@@ -303,6 +312,7 @@ def train(episodes: Sequence[Episode], config: TrainConfig, out_dir: Path, *, da
             "action_space": config.action_space,
             "object_names": list(object_names),
             "state_dim": state_dim(len(object_names)),
+            "state_features": config.state_features,
             "control_rate_hz": rates.pop(),
             "encoder": config.encoder,
             "gate": config.gate,

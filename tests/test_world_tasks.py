@@ -67,7 +67,8 @@ def test_marbles_emptied_into_the_mug_succeed_once_they_rest(world: World) -> No
     mug = world.object_pose("mug")[0]
     for i in range(objects.NUM_MARBLES):
         offset = np.array([0.012 * np.cos(i), 0.012 * np.sin(i), 0.03 + 0.018 * i])
-        _move(world, objects.marble_name(i), mug + offset)
+        world.place_marble(i, mug + offset)
+    world.step(1)
     assert not task.evaluate(world).success  # still falling
     world.step(500)
     assert task.evaluate(world).success
@@ -81,7 +82,7 @@ def test_a_full_cup_standing_inside_the_mug_is_not_a_pour(world: World) -> None:
     cup = mug + np.array([0.0, 0.0, objects.MUG.bottom + 0.001])
     _move(world, "cup", cup, np.array([1.0, 0.0, 0.0, 0.0]))
     for i, offset in enumerate(settled_cup_contents().marble_offsets):
-        _move(world, objects.marble_name(i), cup + offset)
+        world.place_marble(i, cup + offset)
     world.step(500)
     assert marbles_inside(world, "mug", objects.MUG).all()  # what the old rule counted
     assert marbles_inside(world, "cup", objects.CUP).all()
@@ -97,7 +98,8 @@ def test_a_full_cup_held_tilted_over_the_bowl_is_not_a_pour(world: World) -> Non
     rotation = np.empty(9)
     mujoco.mju_quat2Mat(rotation, tilted)
     for i, offset in enumerate(settled_cup_contents().marble_offsets):
-        _move(world, objects.marble_name(i), cup + rotation.reshape(3, 3) @ offset)
+        world.place_marble(i, cup + rotation.reshape(3, 3) @ offset)
+    world.step(1)
     assert marbles_inside(world, "bowl", objects.BOWL).mean() >= 0.6
     assert not marbles_poured(world, "bowl", objects.BOWL).any()
 
@@ -106,7 +108,7 @@ def test_marbles_on_the_table_are_spilled(world: World) -> None:
     task = make_task("pour-cereal")
     task.reset(world)
     for i in range(objects.NUM_MARBLES):
-        _move(world, objects.marble_name(i), np.array([0.30, 0.20 + 0.02 * i, objects.MARBLE_RADIUS_M]))
+        world.place_marble(i, np.array([0.30, 0.20 + 0.02 * i, objects.MARBLE_RADIUS_M]))
     world.step(100)
     assert task.evaluate(world).failure_cause == "spilled"
 

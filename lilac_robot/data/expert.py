@@ -64,7 +64,7 @@ OPEN_WIDTH_M: Final[float] = 0.075
 POUR_ANGLE_RAD: Final[float] = math.radians(110.0)
 POUR_DWELL_S: Final[float] = 1.5
 POUR_BOTTOM_CLEARANCE_M: Final[float] = 0.02  # upright cup's bottom above the target's rim at the pour pose
-POUR_EDGE_BEFORE_CENTRE_M: Final[float] = 0.02  # pour edge short of the target's centre (marbles fly on along d)
+POUR_EDGE_BEFORE_CENTRE_M: Final[float] = 0.03  # pour edge short of the target's centre (marbles fly on along d)
 POUR_EDGE_ABOVE_RIM_M: Final[float] = 0.05  # tilted past ~70 degrees: the hand hangs this low below the edge
 POUR_WRIST_ALONG_M: Final[float] = 0.20  # tilted to the pour angle, the wrist (link 7) is this far along d from the target ...
 POUR_WRIST_BELOW_EDGE_M: Final[float] = 0.10  # ... and reaches this far below the pour edge
@@ -137,11 +137,11 @@ def _pour_frame(task_id: str, obs: Observation) -> PourFrame:
     tangent = np.array([-target[1], target[0], 0.0]) / reach  # a sideways pour turns the wrist, not the elbow
     edge_z = target[2] + shape.height + POUR_EDGE_ABOVE_RIM_M
     direction = max((-tangent, tangent), key=lambda d: _wrist_clearance(obs, target_name, target + POUR_WRIST_ALONG_M * d, edge_z - POUR_WRIST_BELOW_EDGE_M))
-    axis = np.cross(rotations.Z_AXIS, direction)
+    axis = rotations.cross(rotations.Z_AXIS, direction)
     cup_axis = rotations.rotate(obs.object_quats_base["cup"], rotations.Z_AXIS)
     tilt = math.atan2(float(cup_axis @ direction), float(cup_axis[2]))
     cup = np.asarray(obs.object_positions_base["cup"], dtype=float)
-    edge = cup + objects.CUP.height * cup_axis + objects.CUP.outer_radius * np.cross(axis, cup_axis)
+    edge = cup + objects.CUP.height * cup_axis + objects.CUP.outer_radius * rotations.cross(axis, cup_axis)
     edge_target = target - POUR_EDGE_BEFORE_CENTRE_M * direction
     edge_target[2] = target[2] + shape.height + _edge_height_above_rim(tilt)
     return PourFrame(direction, axis, tilt, edge, edge_target)
@@ -168,7 +168,8 @@ def _edge_height_above_rim(tilt: float) -> float:
     return max(POUR_EDGE_ABOVE_RIM_M, POUR_BOTTOM_CLEARANCE_M + objects.CUP.height * math.cos(min(abs(tilt), math.pi / 2)))
 
 
-def _grasp(task_id: str, obs: Observation) -> Grasp:
+def _grasp(task_id: str, obs: Observation, pour: PourFrame | None = None) -> Grasp:
+    """The grasp for `task_id`'s carried object; the cup's needs the pour's frame `pour`."""
     carried = _CARRIED[task_id]
     position = np.asarray(obs.object_positions_base[carried], dtype=float)
     quat = np.asarray(obs.object_quats_base[carried], dtype=float)
@@ -188,7 +189,7 @@ def _grasp(task_id: str, obs: Observation) -> Grasp:
         return Grasp(point, _grasp_yaw_near(hand, math.pi / 2), objects.BOWL.wall)
     # cup: around its body near the top, fingers along the pour's tilt axis
     point = position + rotations.rotate(quat, [0.0, 0.0, objects.CUP.height - 0.02])
-    axis = _pour_frame(task_id, obs).axis
+    axis = (pour or _pour_frame(task_id, obs)).axis
     return Grasp(point, _grasp_yaw_near(hand, math.atan2(axis[1], axis[0])), 2 * objects.CUP.outer_radius)
 
 
@@ -250,10 +251,11 @@ class ScriptedExpert:
     def act(self, observation: Observation) -> Command:
         """The command a skilled operator would send now."""
         obs = observation
-        grasp = _grasp(self.task_id, obs)
+        pour = _pour_frame(self.task_id, obs) if self.task_id in _POUR_TARGET else None
+        grasp = _grasp(self.task_id, obs, pour)
         held = self._holding(obs, grasp)
-        if self.task_id in _POUR_TARGET:
-            command = self._pour_step(obs, grasp, held)
+        if pour is not None:
+            command = self._pour_step(obs, grasp, held, pour)
         else:
             command = self._place_step(obs, grasp, held)
         self._previous_width = obs.gripper_width
@@ -350,8 +352,7 @@ class ScriptedExpert:
         return bool(abs(local[0]) < half[0] and abs(local[1]) < half[1] and local[2] < top)
 
     # ------------------------------------------------------------------ pouring
-    def _pour_step(self, obs: Observation, grasp: Grasp, held: bool) -> Command:
-        frame = _pour_frame(self.task_id, obs)
+    def _pour_step(self, obs: Observation, grasp: Grasp, held: bool, frame: PourFrame) -> Command:
         tilted = abs(frame.tilt) > math.radians(5.0)
         if self._poured and not tilted:
             return self._hold(obs, "done", GRIPPER_CLOSED if held else GRIPPER_OPEN)
@@ -386,7 +387,7 @@ class ScriptedExpert:
         hand_target = rotations.multiply(rotations.from_axis_angle(frame.axis, angle), self._upright_hand(obs, frame))
         w_max = W_POUR_SLOW if abs(frame.tilt) > POUR_SLOW_FROM_RAD else W_POUR
         angular = _clip_norm(K_ROT * rotations.rotvec(rotations.multiply(hand_target, rotations.inverse(obs.ee_quat_base))), w_max)
-        linear = K_LIN * (frame.edge_target - frame.edge) + np.cross(angular, obs.ee_position_base - frame.edge)
+        linear = K_LIN * (frame.edge_target - frame.edge) + rotations.cross(angular, obs.ee_position_base - frame.edge)
         self.phase = phase
         return Command(twist_base=np.concatenate([_clip_norm(linear, V_MAX), angular]), gripper=GRIPPER_CLOSED)
 

@@ -15,7 +15,9 @@ except the banana, whose frame is at the middle of its central segment on the ta
 | cup      | blue            | 0.07 dia x 0.10 tall (*)                        | 0.10      |
 | mug      | black           | 0.09 dia x 0.10 tall, handle on +y side          | 0.30      |
 | tray     | black           | 0.40 x 0.30 x 0.02                              | 0.60      |
-| marbles  | orange          | 8 spheres 0.016 dia, in the cup                 | 0.005 ea. |
+| marbles  | orange          | 8 spheres 0.016 dia, in the cup (*2)            | 0.005 ea. |
+
+(*2) free to move in x, y, z; frictionless, so never spinning (see `add_marbles`).
 
 (*) the real cup is ~0.08 m across; the simulated one is 0.07 m so the Franka Hand (fingers open
 to 0.08 m) closes around it with a few millimetres to spare on each side.
@@ -24,6 +26,12 @@ Collision filtering (MuJoCo contype/conaffinity bits): robot geoms (contype 2, c
 touch the scene but not each other (no arm self-contacts); scene geoms (1, 3) touch everything;
 marbles (4, 5) touch the scene and each other but not the robot, which keeps the many marble
 contacts cheap and cannot change a pour's outcome (the hand never enters a container).
+The cup has two collision layers: its wall boxes and bottom (8, 5) hold the marbles and stand on
+the scene but do not touch the robot; the robot touches its *skin* instead, one solid massless
+cylinder over the walls' outside (0, 2) that touches nothing else. A finger pressing the
+12-sided wall made up to 8 box-box contacts (4 constraint rows each) with the two boxes under its
+pad; against the skin it makes one, which roughly halves the cost of a simulated step while the
+cup is held.
 
 Object positions enter model states in `TRACKED_OBJECTS` order (3 numbers each, base frame,
 metres); datasets record the order they were written with in their metadata.
@@ -50,10 +58,17 @@ def marble_name(index: int) -> str:
     return f"marble{index}"
 
 
+def marble_joint_name(index: int, axis: str) -> str:
+    """Name of marble `index`'s slide joint along base `axis` ('x', 'y' or 'z'; see `add_marbles`)."""
+    return f"{marble_name(index)}_{axis}"
+
+
 # Collision bits, see the module docstring.
 ROBOT_CONTYPE, ROBOT_CONAFFINITY = 2, 1
 SCENE_CONTYPE, SCENE_CONAFFINITY = 1, 3
 MARBLE_CONTYPE, MARBLE_CONAFFINITY = 4, 5
+CUP_WALL_CONTYPE, CUP_WALL_CONAFFINITY = 8, 5
+CUP_SKIN_CONTYPE, CUP_SKIN_CONAFFINITY = 0, 2
 
 
 @dataclass(frozen=True)
@@ -275,9 +290,22 @@ def add_bowl_and_pedestal(spec: mujoco.MjSpec) -> None:
 
 
 def add_cup(spec: mujoco.MjSpec) -> None:
-    cup = _GeomAdder(_free_body(spec, "cup"), RGBA["cup"])
+    """Walls and bottom for the scene and the marbles, a skin for the robot (module docstring)."""
+    body = _free_body(spec, "cup")
+    cup = _GeomAdder(body, RGBA["cup"], CUP_WALL_CONTYPE, CUP_WALL_CONAFFINITY)
     _add_container_walls(cup, CUP, segments=12)
     cup.set_total_mass(CUP_MASS_KG)
+    skin = body.add_geom()
+    skin.name = "cup_skin"
+    skin.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+    skin.size = [CUP.outer_radius, CUP.height / 2, 0.0]
+    skin.pos = [0.0, 0.0, CUP.height / 2]
+    skin.density = 0.0
+    skin.rgba = [0.0, 0.0, 0.0, 0.0]
+    skin.group = 3  # not drawn
+    skin.friction = list(OBJECT_FRICTION)
+    skin.contype, skin.conaffinity = CUP_SKIN_CONTYPE, CUP_SKIN_CONAFFINITY
+    skin.condim = 3
 
 
 def add_mug(spec: mujoco.MjSpec) -> None:
@@ -299,8 +327,22 @@ def add_tray(spec: mujoco.MjSpec) -> None:
 
 
 def add_marbles(spec: mujoco.MjSpec) -> None:
+    """Marbles: frictionless spheres free to move in x, y and z (three slide joints, qpos = centre).
+
+    A frictionless sphere cannot be made to spin: every contact force acts along a normal through
+    its centre and gravity acts at the centre. Its three rotational degrees of freedom would stay
+    at rest forever, so they are left out; that takes 24 of the 48 marble velocities out of every
+    step's dynamics and makes a step with the marbles awake ~25% cheaper.
+    """
     for i in range(NUM_MARBLES):
-        adder = _GeomAdder(_free_body(spec, marble_name(i)), RGBA["marble"], MARBLE_CONTYPE, MARBLE_CONAFFINITY)
+        body = spec.worldbody.add_body()
+        body.name = marble_name(i)
+        for axis, direction in zip("xyz", np.eye(3)):
+            joint = body.add_joint()
+            joint.name = marble_joint_name(i, axis)
+            joint.type = mujoco.mjtJoint.mjJNT_SLIDE
+            joint.axis = list(direction)
+        adder = _GeomAdder(body, RGBA["marble"], MARBLE_CONTYPE, MARBLE_CONAFFINITY)
         geom = adder.add(mujoco.mjtGeom.mjGEOM_SPHERE, (MARBLE_RADIUS_M,), (0.0, 0.0, 0.0))
         # Frictionless contacts (one constraint row instead of four): glass marbles roll almost
         # freely anyway, and the priority makes the marble's condim win over its partner's.

@@ -55,6 +55,11 @@ def rotate(q: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return out
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors (numpy.cross costs ~10 us per call on 3-vectors, this ~1)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) of q."""
     out = np.empty(9)

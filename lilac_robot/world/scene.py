@@ -247,7 +247,7 @@ def settled_cup_contents() -> CupContents:
     cup_adr = model.joint("cup_free").qposadr[0]
     cup_xy = np.array([TABLE_CENTRE_X_M, 0.0])
     data.qpos[cup_adr : cup_adr + 3] = [cup_xy[0], cup_xy[1], 0.0]
-    marble_adr = [model.joint(f"{objects.marble_name(i)}_free").qposadr[0] for i in range(objects.NUM_MARBLES)]
+    marble_adr = [model.joint(objects.marble_joint_name(i, "x")).qposadr[0] for i in range(objects.NUM_MARBLES)]
     for adr, position in zip(marble_adr, _stacked_marble_positions(cup_xy)):
         data.qpos[adr : adr + 3] = position
     cup_tree = model.body_treeid[model.body("cup").id]
@@ -323,17 +323,14 @@ class World:
         self._velocity_feedforward_s = kv / kp
         self._tcp_site = self.model.site(TCP_SITE).id
         self._body_ids = {name: self.model.body(name).id for name in objects.TRACKED_OBJECTS}
-        self._free_qpos = {
-            name: self.model.joint(f"{name}_free").qposadr[0]
-            for name in objects.TRACKED_OBJECTS + tuple(objects.marble_name(i) for i in range(objects.NUM_MARBLES))
-        }
+        self._free_qpos = {name: self.model.joint(f"{name}_free").qposadr[0] for name in objects.TRACKED_OBJECTS}
         tracked_qpos = [self._free_qpos[name] for name in objects.TRACKED_OBJECTS]
         self._tracked_position_index = np.array(tracked_qpos)[:, None] + np.arange(3)
         self._free_dof = {name: self.model.jnt_dofadr[self.model.joint(f"{name}_free").id] for name in self._free_qpos}
-        marble_qpos = [self._free_qpos[objects.marble_name(i)] for i in range(objects.NUM_MARBLES)]
-        self._marble_position_index = np.array(marble_qpos)[:, None] + np.arange(3)
-        marble_dof = [self._free_dof[objects.marble_name(i)] for i in range(objects.NUM_MARBLES)]
-        self._marble_velocity_index = np.array(marble_dof)[:, None] + np.arange(3)
+        # Each marble's x, y, z slide joints are consecutive: qpos (and qvel) adr .. adr + 2.
+        marble_x = [self.model.joint(objects.marble_joint_name(i, "x")) for i in range(objects.NUM_MARBLES)]
+        self._marble_position_index = np.array([joint.qposadr[0] for joint in marble_x])[:, None] + np.arange(3)
+        self._marble_velocity_index = np.array([joint.dofadr[0] for joint in marble_x])[:, None] + np.arange(3)
         # Per body: is it the arm or hand (fingers excluded), is it any part of the robot.
         self._is_arm_body = np.zeros(self.model.nbody, dtype=bool)
         self._is_arm_body[[self.model.body(n).id for n in ARM_BODIES if not n.endswith("finger")]] = True
@@ -370,8 +367,7 @@ class World:
         contents = settled_cup_contents()
         cup = np.array([p["cup"].x, p["cup"].y, contents.cup_z])
         self._set_free_pose("cup", cup, contents.cup_quat)
-        for i, offset in enumerate(contents.marble_offsets):
-            self._set_free_pose(objects.marble_name(i), cup + offset, np.array([1.0, 0.0, 0.0, 0.0]))
+        self.data.qpos[self._marble_position_index] = cup + contents.marble_offsets
 
     def step(self, n_substeps: int = 1) -> None:
         """Advance physics by `n_substeps` x 0.002 s, applying the grasp-assist rules every substep."""
@@ -435,7 +431,7 @@ class World:
         return float(np.sum(self.data.qpos[self._finger_qpos]))
 
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """Position (3,) m and orientation (w, x, y, z) of a tracked object or marble, base frame."""
+        """Position (3,) m and orientation (w, x, y, z) of a tracked object, base frame."""
         if name not in self._free_qpos:
             raise KeyError(f"unknown object {name!r}; tracked objects: {', '.join(objects.TRACKED_OBJECTS)}")
         adr = self._free_qpos[name]
@@ -454,6 +450,11 @@ class World:
     def marble_positions(self) -> np.ndarray:
         """(NUM_MARBLES, 3) marble centres, m, base frame."""
         return self.data.qpos[self._marble_position_index]
+
+    def place_marble(self, index: int, position: np.ndarray) -> None:
+        """Put marble `index`'s centre at `position` (base frame, m), at rest; call `step` or `mj_forward` after."""
+        self.data.qpos[self._marble_position_index[index]] = position
+        self.data.qvel[self._marble_velocity_index[index]] = 0.0
 
     def marble_speeds(self) -> np.ndarray:
         """(NUM_MARBLES,) speeds of the marble centres, m/s."""

@@ -108,8 +108,9 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
                 # add constraint rows.
                 geom.condim = 3
                 geom.friction = [1.5, 0.01, 0.001]
-                geom.solref = [0.005, 1.0]  # stiffer than the default so a grip sinks in < 1 mm
+                geom.solref = [0.005, 1.0]  # stiffer than the default so a grip sinks in < 1 mm ...
                 geom.solimp = [0.95, 0.99, 0.001, 0.5, 2.0]
+                geom.priority = 2  # ... which needs the fingers' parameters to win over the object's (MuJoCo mixes equal priorities)
     # The Menagerie hand inherits the arm's joint armature and friction, which leaves it with ~2 N
     # of grip that barely closes; re-tune it to a servo on the finger opening: grip force
     # GRIPPER_STIFFNESS_N_M * (target - opening) / 2 per finger (~25 N on a 0.04 m object),

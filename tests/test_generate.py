@@ -106,7 +106,8 @@ def _generate_cli(out: Path, *extra: str) -> subprocess.Popen[str]:
 
 def test_ctrl_c_keeps_finished_episodes(tmp_path: Path):
     out = tmp_path / "sim"
-    process = _generate_cli(out, "--demos-per-task", "3", "--workers", "1")
+    # Enough work that the interrupt lands mid-run on a fast machine (3 demos finish in ~13 s).
+    process = _generate_cli(out, "--demos-per-task", "20", "--workers", "1")
     deadline = time.monotonic() + 120
     while len(episode_files(out)) < 2:
         assert process.poll() is None, process.communicate()

@@ -5,26 +5,18 @@ is tested is the controller's bookkeeping (conditioning, rejection, gripper owne
 known policy makes exactly checkable.
 """
 
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from lilac_robot.control.base import UserInput
 from lilac_robot.control.imitation import ImitationController
+from lilac_robot.language.exemplars import Neighbour
+from lilac_robot.models.runtime import ParseResult
 from lilac_robot.robot.base import Observation
 
 GOALS = {"go left": np.array([0.0, 0.01, 0, 0, 0, 0]), "go up": np.array([0, 0, 0.01, 0, 0, 0])}
 
 
-@dataclass
-class Parse:
-    utterance: str
-    exemplar: str
-    intent: str
-    similarity: float
-    accepted: bool
-    alpha: float
-    closest: list = field(default_factory=list)
 
 
 class GoalPolicy:
@@ -32,7 +24,7 @@ class GoalPolicy:
     control_rate_hz = 10.0
 
     def parse(self, text):
-        return Parse(text, text, text, 1.0 if text in GOALS else 0.1, text in GOALS, 0.0, [("go up", 0.1)])
+        return ParseResult(text, text, text, 1.0 if text in GOALS else 0.1, text in GOALS, 0.0, "table", (Neighbour("go up", "up", 0.1),))
 
     def act(self, observation, parse):
         return GOALS[parse.utterance], 1.0 if parse.utterance == "go up" else 0.0

@@ -7,7 +7,6 @@ the controller's, and a fixed, known basis per intent makes them exactly checkab
 runtime is exercised in the session tests.
 """
 
-from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
@@ -16,6 +15,8 @@ from lilac_robot.control.base import UserInput
 from lilac_robot.control.latent import LatentActionController
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import alpha_label, correction_twist_base
+from lilac_robot.language.exemplars import Neighbour
+from lilac_robot.models.runtime import ParseResult
 from lilac_robot.robot.base import Observation
 
 MODEL_RATE_HZ = 10.0
@@ -28,16 +29,6 @@ UTTERANCES = {
 }
 
 
-@dataclass
-class Parse:
-    utterance: str
-    exemplar: str
-    intent: str
-    similarity: float
-    accepted: bool
-    alpha: float
-    gate: str = "table"
-    closest: list = field(default_factory=list)
 
 
 class TableModel:
@@ -47,11 +38,11 @@ class TableModel:
     action_space = "ee-delta"
     control_rate_hz = MODEL_RATE_HZ
 
-    def parse(self, text: str) -> Parse:
+    def parse(self, text: str) -> ParseResult:
         if text in UTTERANCES:
             intent = UTTERANCES[text]
-            return Parse(text, text, intent, 1.0, True, alpha_label(intent))
-        return Parse(text, "go left", "left", 0.2, False, 0.0, closest=[("go left", 0.2), ("go up", 0.1)])
+            return ParseResult(text, text, intent, 1.0, True, alpha_label(intent), "table", ())
+        return ParseResult(text, "go left", "left", 0.2, False, None, "table", (Neighbour("go left", "left", 0.2), Neighbour("go up", "up", 0.1)))
 
     def basis(self, observation, parse):
         step = 0.01  # m per control step at full deflection

@@ -64,12 +64,8 @@ class LatentActionModel(Protocol):
 
 
 def describe_closest(closest: Sequence[Any], limit: int = 3) -> str:
-    """'"a" (0.61), "b" (0.58)' from (exemplar, similarity) pairs or objects with those attributes."""
-    parts = []
-    for item in list(closest)[:limit]:
-        text, similarity = (item.exemplar, item.similarity) if hasattr(item, "exemplar") else (item[0], item[1])
-        parts.append(f'"{text}" ({float(similarity):.2f})')
-    return ", ".join(parts)
+    """'"a" (0.61), "b" (0.58)' from the parse's closest neighbours (exemplar, similarity attributes)."""
+    return ", ".join(f'"{item.exemplar}" ({float(item.similarity):.2f})' for item in list(closest)[:limit])
 
 
 class LatentActionController:

@@ -83,3 +83,38 @@ def test_grasp_assist_needs_both_fingers_and_a_closed_command(world: World) -> N
     assert world.grasp.held_object is None
     assert world.gripper_width() < 0.01
 
+
+
+def _finger_object_contacts(world: World, name: str) -> int:
+    """Number of active contacts between a finger geom and a geom of object `name`."""
+    fingers = {world.model.body("left_finger").id, world.model.body("right_finger").id}
+    bodies = world.model.geom_bodyid[world.data.contact.geom[: world.data.ncon]]
+    held = world.model.body(name).id
+    return int(sum((a in fingers and b == held) or (b in fingers and a == held) for a, b in bodies))
+
+
+def test_a_welded_grip_switches_finger_contacts_off_and_holds_the_fingers_at_the_grip_width(world: World) -> None:
+    from lilac_robot.data.expert import ScriptedExpert
+    from lilac_robot.robot.sim import SimRobot
+
+    robot = SimRobot(world, task="pour-coffee")
+    observation = robot.reset(4)
+    expert = ScriptedExpert("pour-coffee")
+    expert.reset(observation)
+    conaffinity_open = world.model.geom_conaffinity.copy()
+    for _ in range(300):
+        command = expert.act(observation)
+        robot.command(command.twist_base, command.gripper)
+        observation = robot.observe()
+        if world.grasp.held_object == "cup":
+            break
+    assert world.grasp.held_object == "cup", "the expert never gripped the cup"
+    grip_width = world.gripper_width()
+    assert 0.06 < grip_width < 0.072  # the 0.07 m cup, squeezed by at most ~1 mm per side
+    for _ in range(10):  # carry it with the gripper commanded closed
+        robot.command(np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]), 1.0)
+        assert _finger_object_contacts(world, "cup") == 0
+        assert abs(world.gripper_width() - grip_width) < 1e-3  # not closing through the cup
+    robot.command(np.zeros(6), 0.0)
+    assert world.grasp.held_object is None
+    np.testing.assert_array_equal(world.model.geom_conaffinity, conaffinity_open)

@@ -319,6 +319,10 @@ class World:
         self._finger_qpos = np.array([self.model.joint(j).qposadr[0] for j in FINGER_JOINTS])
         self._arm_actuators = np.array([self.model.actuator(j).id for j in ARM_JOINTS])
         self._gripper_actuator = self.model.actuator(GRIPPER_ACTUATOR).id
+        self._gripper_ctrl_per_m = float(
+            -self.model.actuator_biasprm[self._gripper_actuator, 1] / self.model.actuator_gainprm[self._gripper_actuator, 0]
+        )
+        self._gripper_command = 0.0
         kp = self.model.actuator_gainprm[self._arm_actuators, 0]
         kv = -self.model.actuator_biasprm[self._arm_actuators, 2]
         self._velocity_feedforward_s = kv / kp
@@ -371,15 +375,23 @@ class World:
         self.data.qpos[self._marble_position_index] = cup + contents.marble_offsets
 
     def step(self, n_substeps: int = 1) -> None:
-        """Advance physics by `n_substeps` x 0.002 s, applying the grasp-assist rules every substep."""
+        """Advance physics by `n_substeps` x 0.002 s, applying the grasp-assist rules every substep.
+
+        Only a closed gripper holding nothing can engage the weld, so only then are substeps taken
+        one at a time; once it engages, the rest run in one `mj_step` call.
+        """
         gripper_closed = self.gripper_command_closed
+        remaining = n_substeps
         if not gripper_closed or self.grasp.held_index != -1:
-            self.grasp.update(self.data, gripper_closed)
-            mujoco.mj_step(self.model, self.data, nstep=n_substeps)
-            return
-        for _ in range(n_substeps):
-            mujoco.mj_step(self.model, self.data)
-            self.grasp.update(self.data, gripper_closed)
+            self.grasp.update(self.data, gripper_closed, self._gripper_opening_m())
+        else:
+            while remaining and self.grasp.held_index == -1:
+                mujoco.mj_step(self.model, self.data)
+                remaining -= 1
+                self.grasp.update(self.data, gripper_closed, self._gripper_opening_m())
+        self._apply_gripper_ctrl()
+        if remaining:
+            mujoco.mj_step(self.model, self.data, nstep=remaining)
 
     # ---------------------------------------------------------------- actuation
     def set_arm_reference(self, q_ref: np.ndarray, q_dot_ref: np.ndarray) -> None:
@@ -387,12 +399,33 @@ class World:
         self.data.ctrl[self._arm_actuators] = q_ref + self._velocity_feedforward_s * q_dot_ref
 
     def set_gripper(self, command: float) -> None:
-        """Gripper command: 0 open .. 1 closed."""
-        self.data.ctrl[self._gripper_actuator] = GRIPPER_CTRL_OPEN * (1.0 - float(np.clip(command, 0.0, 1.0)))
+        """Gripper command: 0 open .. 1 closed.
+
+        While the grasp assist holds an object the servo holds the opening of the moment it
+        engaged instead (see `grasp.py`), until the command opens the gripper.
+        """
+        self._gripper_command = float(np.clip(command, 0.0, 1.0))
+        self._apply_gripper_ctrl()
+
+    def _apply_gripper_ctrl(self) -> None:
+        """Servo target: the commanded opening, or the held grip's opening while welded.
+
+        The servo's target opening (tendon length, m) is gain * ctrl / stiffness, so
+        ctrl = opening * stiffness / gain.
+        """
+        if self.grasp.held_index != -1:
+            ctrl = self.grasp.held_gripper_opening_m * self._gripper_ctrl_per_m
+        else:
+            ctrl = GRIPPER_CTRL_OPEN * (1.0 - self._gripper_command)
+        self.data.ctrl[self._gripper_actuator] = ctrl
+
+    def _gripper_opening_m(self) -> float:
+        """The gripper servo's current opening (its tendon length), m."""
+        return float(self.data.actuator_length[self._gripper_actuator])
 
     @property
     def gripper_command_closed(self) -> bool:
-        return bool(self.data.ctrl[self._gripper_actuator] < GRIPPER_CTRL_OPEN / 2)
+        return self._gripper_command > 0.5
 
     # ---------------------------------------------------------------- state
     def get_state(self) -> np.ndarray:
@@ -409,6 +442,9 @@ class World:
             raise ValueError(f"state must have shape ({size + GRASP_STATE_SIZE},), got {state.shape}")
         mujoco.mj_setState(self.model, self.data, state[:size], self._state_spec)
         self.grasp.set_state(self.data, state[size:])
+        # The command is not part of MuJoCo's state: a held object means closed, else ctrl says it.
+        opening_command = self.data.ctrl[self._gripper_actuator] / GRIPPER_CTRL_OPEN
+        self._gripper_command = 1.0 if self.grasp.held_index != -1 else float(1.0 - opening_command)
         mujoco.mj_forward(self.model, self.data)
 
     @property

@@ -101,12 +101,20 @@ def test_lower_bowl_motion_slows_to_stop_at_the_clearance():
 
 def _generate_cli(out: Path, *extra: str) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "lilac_robot.cli", "data", "generate", "--tasks", "pick-cereal", "--out", str(out), *extra]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A terminal's Ctrl-C reaches a process whose SIGINT is at its default; a runner started in
+    # the background (nohup, `cmd &`) hands its children SIGINT ignored, so restore the default.
+    return subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
 
 
 def test_ctrl_c_keeps_finished_episodes(tmp_path: Path):
     out = tmp_path / "sim"
-    # Enough work that the interrupt lands mid-run on a fast machine (3 demos finish in ~13 s).
+    # Enough work that the interrupt surely lands mid-run (3 demos finish in ~13 s).
     process = _generate_cli(out, "--demos-per-task", "20", "--workers", "1")
     deadline = time.monotonic() + 120
     while len(episode_files(out)) < 2:

@@ -47,3 +47,19 @@ def test_expert_actions_through_the_env_earn_the_success_reward() -> None:
         total_reward += reward
     assert info["success"] and total_reward == pytest.approx(1.0)
     env.close()
+
+
+def test_saturated_actions_never_exceed_the_safety_limits() -> None:
+    """A corner of the action box asks sqrt(3) x 0.25 m/s; the safety filter must cap the TCP speed."""
+    env = gymnasium.make("lilac_robot/PickCereal-v0")
+    observation, _ = env.reset(seed=1)
+    unwrapped = env.unwrapped
+    dt = 1.0 / unwrapped.backend.control_rate_hz
+    previous = unwrapped.backend.observe().ee_position_base
+    for _ in range(8):
+        env.step(np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32))
+        position = unwrapped.backend.observe().ee_position_base
+        assert np.linalg.norm(position - previous) / dt <= 0.25 * 1.05  # 5 % for the servo's lag
+        previous = position
+    assert unwrapped.robot.counters.as_dict()["speed_clipped"] >= 8
+    env.close()

@@ -418,11 +418,15 @@ class RolloutResult:
 def rollout(robot, task_id: str, seed: int, frame_callback=None) -> RolloutResult:
     """Run the expert on `robot` (a `SimRobot` built with `task=task_id`) from scene `seed`.
 
-    The episode ends at success, at a failure (see `world/tasks.py`), or when the expert is done
-    and two more seconds have not brought success. `frame_callback(robot)` is called after
+    Every command passes through a `SafetyFilter` around `robot`, as every command to a backend
+    must. The episode ends at success, at a failure (see `world/tasks.py`), or when the expert is
+    done and two more seconds have not brought success. `frame_callback(robot)` is called after
     every control step (e.g. to record video).
     """
-    observation = robot.reset(seed)
+    from lilac_robot.robot.safety import SafetyFilter
+
+    guarded = SafetyFilter(robot)
+    observation = guarded.reset(seed)
     expert = ScriptedExpert(task_id, robot.control_rate_hz)
     expert.reset(observation)
     settle_steps = int(2.0 * robot.control_rate_hz)
@@ -430,8 +434,8 @@ def rollout(robot, task_id: str, seed: int, frame_callback=None) -> RolloutResul
     status = robot.task.evaluate(robot.world)
     while not status.done:
         command = expert.act(observation)
-        robot.command(command.twist_base, command.gripper)
-        observation = robot.observe()
+        guarded.command(command.twist_base, command.gripper)
+        observation = guarded.observe()
         status = robot.task_status
         steps += 1
         if frame_callback is not None:

@@ -11,7 +11,8 @@ by `import lilac_robot`, which would add gymnasium's ~0.2-0.5 s import to every 
 
 Action (7,) in [-1, 1]^6 x [0, 1]: the twist scaled by (0.25 m/s, 0.25 m/s, 0.25 m/s, 1 rad/s,
 1 rad/s, 1 rad/s) -- the safety filter's default limits -- then the gripper (0 open .. 1 closed).
-One step is one control period of `SimRobot` (10 Hz by default).
+Every action passes through `SafetyFilter` (speed norms, workspace box) before it reaches
+`SimRobot`; one step is one control period (10 Hz by default).
 
 Observation (36,) float64, base frame: joint positions (7, rad), TCP position (3, m), TCP
 quaternion (4, w x y z), gripper width (1, m), then the positions of `TRACKED_OBJECTS` (7 x 3, m).
@@ -68,6 +69,7 @@ class LilacTaskEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, task_id: str, control_rate_hz: float = 10.0, render_mode: str | None = None, condition: str = "nominal"):
+        from lilac_robot.robot.safety import SafetyFilter
         from lilac_robot.robot.sim import SimRobot
         from lilac_robot.world.scene import World
 
@@ -75,7 +77,10 @@ class LilacTaskEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.task_id = task_id
         self.render_mode = render_mode
-        self.robot = SimRobot(World(0, condition), control_rate_hz=control_rate_hz, task=task_id)
+        self.backend = SimRobot(World(0, condition), control_rate_hz=control_rate_hz, task=task_id)
+        # An agent's actions reach the simulated arm only through the safety filter (the per-axis
+        # action box alone would allow sqrt(3) x the linear speed limit).
+        self.robot = SafetyFilter(self.backend)
         self.metadata = {**self.metadata, "render_fps": int(round(control_rate_hz))}
         self.action_space = spaces.Box(
             low=np.array([-1.0] * 6 + [0.0], dtype=np.float32), high=np.array([1.0] * 7, dtype=np.float32), dtype=np.float32
@@ -93,7 +98,7 @@ class LilacTaskEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         action = np.clip(np.asarray(action, dtype=float), self.action_space.low, self.action_space.high)
         self.robot.command(action[:6] * self._scale, float(action[6]))
-        status = self.robot.task_status
+        status = self.backend.task_status
         truncated = status.failure_cause == "timeout"
         terminated = status.success or (status.failure_cause is not None and not truncated)
         info = {"success": status.success, "failure_cause": status.failure_cause}
@@ -105,7 +110,7 @@ class LilacTaskEnv(gymnasium.Env):
         if self._renderer is None:
             from lilac_robot.world.render import Renderer
 
-            self._renderer = Renderer(self.robot.world, width=480, height=360, camera="front")
+            self._renderer = Renderer(self.backend.world, width=480, height=360, camera="front")
         return self._renderer.render()
 
     def close(self) -> None:

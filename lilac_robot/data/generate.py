@@ -57,6 +57,7 @@ from lilac_robot.data.dataset import EpisodeWriter
 from lilac_robot.data.episode import Episode
 from lilac_robot.data.recording import episode_from_observations
 from lilac_robot.intents import CORRECTION_IDS, TASK_IDS, intent_kind
+from lilac_robot.interrupts import deferred_interrupt
 from lilac_robot.robot.base import Observation
 from lilac_robot.world.objects import TRACKED_OBJECTS
 
@@ -332,7 +333,7 @@ def generate_dataset(plan: GenerationPlan, out: Path, *, workers: int | None = N
     counts = {"episodes": 0, "tasks": 0, "failed_tasks": 0, "corrections": 0, "corrections_skipped": 0}
     with EpisodeWriter(out, TRACKED_OBJECTS, description="scripted-expert demonstrations and corrections", manifest_extra=extra) as writer:
         results = run_jobs(plan, jobs, workers)
-        with contextlib.closing(results), tqdm(total=planned, desc="generating episodes", unit="episode", disable=not progress) as bar:
+        with deferred_interrupt() as interrupt, contextlib.closing(results), tqdm(total=planned, desc="generating episodes", unit="episode", disable=not progress) as bar:
             for job, episodes in zip(jobs, results, strict=True):
                 for episode in episodes:
                     writer.write(episode)
@@ -343,4 +344,5 @@ def generate_dataset(plan: GenerationPlan, out: Path, *, workers: int | None = N
                 counts["corrections_skipped"] += len(job.corrections) - (len(episodes) - 1)
                 counts["episodes"] += len(episodes)
                 bar.update(1 + len(job.corrections))
+                interrupt.check()
     return counts

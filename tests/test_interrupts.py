@@ -10,7 +10,7 @@ def test_ctrl_c_is_held_until_the_loop_checks_and_the_handler_is_restored():
     before = signal.getsignal(signal.SIGINT)
     with deferred_interrupt() as interrupt:
         os.kill(os.getpid(), signal.SIGINT)  # a real signal, delivered to this process
-        interrupt.requested  # the handler has run by the next bytecode; nothing was raised
+        assert interrupt.requested  # the handler ran at the next bytecode, and nothing was raised
         with pytest.raises(KeyboardInterrupt):
             interrupt.check()
     assert signal.getsignal(signal.SIGINT) is before

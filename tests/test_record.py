@@ -4,37 +4,26 @@ ending in its metadata."""
 
 from __future__ import annotations
 
-import ctypes
-
 import numpy as np
 import pytest
+from sdl_pad import attached_virtual_pad
 
 UTTERANCE = "put the banana in the basket"
 
 
 def test_record_saves_the_demonstration_with_its_utterance_and_task_verdict(tmp_path, monkeypatch):
-    pygame = pytest.importorskip("pygame")
+    pytest.importorskip("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     monkeypatch.chdir(tmp_path)
-    from test_teleop_gamepad import _sdl
 
     from lilac_robot.cli import main
     from lilac_robot.data.dataset import read_episodes
     from lilac_robot.teleop.log import read_session_log
 
-    sdl = _sdl()
-    pygame.display.init()
-    pygame.joystick.init()
-    index = sdl.SDL_JoystickAttachVirtual(1, 6, 12, 1)
-    handle = sdl.SDL_JoystickOpen(index)
-    try:
+    with attached_virtual_pad() as (sdl, handle, _):
         sdl.SDL_JoystickSetVirtualAxis(handle, 0, 32767)  # stick fully right: base -y
         sdl.SDL_JoystickUpdate()
         code = main(["record", "--task", "pick-banana", "--out", "data", "--utterance", UTTERANCE, "--max-seconds", "0.6", "--headless", "--seed", "1"])
-    finally:
-        sdl.SDL_JoystickClose(ctypes.c_void_p(handle))
-        sdl.SDL_JoystickDetachVirtual(index)
-        pygame.joystick.quit()
     assert code == 0
     (episode,) = read_episodes(tmp_path / "data")
     assert episode.source == "teleop" and episode.intent == "pick-banana" and episode.seed == 1

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from sdl_pad import attached_virtual_pad
 
 ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
 
@@ -38,29 +39,17 @@ def test_bad_input_is_one_sentence_and_exit_two(tmp_path, args, message):
 
 
 def test_teleop_end_to_end_with_a_virtual_pad_writes_log_and_video_and_replays(tmp_path, monkeypatch):
-    pygame = pytest.importorskip("pygame")
+    pytest.importorskip("pygame")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     monkeypatch.chdir(tmp_path)
-    from test_teleop_gamepad import _sdl
 
     from lilac_robot.cli import main
     from lilac_robot.teleop.log import read_session_log
 
-    sdl = _sdl()
-    pygame.display.init()
-    pygame.joystick.init()
-    index = sdl.SDL_JoystickAttachVirtual(1, 6, 12, 1)
-    handle = sdl.SDL_JoystickOpen(index)
-    try:
+    with attached_virtual_pad() as (sdl, handle, _):
         sdl.SDL_JoystickSetVirtualAxis(handle, 1, -32768)  # stick fully up: forward
         sdl.SDL_JoystickUpdate()
         code = main(["teleop", "--controller", "endeff", "--headless", "--seed", "2", "--max-seconds", "1.0", "--log", "s.jsonl", "--video", "s.mp4"])
-    finally:
-        import ctypes
-
-        sdl.SDL_JoystickClose(ctypes.c_void_p(handle))
-        sdl.SDL_JoystickDetachVirtual(index)
-        pygame.joystick.quit()
     assert code == 0
     session = read_session_log(tmp_path / "s.jsonl")
     assert session.end["outcome"] == "done" and "time limit" in session.end["reason"]

@@ -6,7 +6,6 @@ is the real input path end to end, short of a USB cable.
 """
 
 import ctypes
-import glob
 import json
 import os
 
@@ -20,33 +19,12 @@ pygame = pytest.importorskip("pygame")
 from lilac_robot.errors import UserInputError  # noqa: E402
 from lilac_robot.teleop.gamepad import PRESETS, Gamepad, GamepadMapping, load_mapping  # noqa: E402
 from lilac_robot.teleop.input import InputDeviceLost  # noqa: E402
-
-SDL_JOYSTICK_TYPE_GAMECONTROLLER = 1
-
-
-def _sdl():
-    paths = glob.glob(os.path.join(os.path.dirname(pygame.__file__), "..", "pygame.libs", "libSDL2-2*"))
-    if not paths:
-        pytest.skip("this pygame build does not bundle libSDL2, so no virtual joystick can be attached")
-    sdl = ctypes.CDLL(paths[0])
-    sdl.SDL_JoystickOpen.restype = ctypes.c_void_p
-    sdl.SDL_JoystickSetVirtualAxis.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int16]
-    sdl.SDL_JoystickSetVirtualButton.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint8]
-    return sdl
-
+from sdl_pad import attached_virtual_pad  # noqa: E402
 
 @pytest.fixture
 def virtual_pad():
-    sdl = _sdl()
-    pygame.display.init()
-    pygame.joystick.init()
-    index = sdl.SDL_JoystickAttachVirtual(SDL_JOYSTICK_TYPE_GAMECONTROLLER, 6, 12, 1)
-    assert index >= 0
-    handle = sdl.SDL_JoystickOpen(index)
-    yield sdl, handle, index
-    sdl.SDL_JoystickClose(ctypes.c_void_p(handle))
-    sdl.SDL_JoystickDetachVirtual(index)
-    pygame.joystick.quit()
+    with attached_virtual_pad() as pad:
+        yield pad
 
 
 def test_stick_and_button_edges_through_sdl(virtual_pad, tmp_path):

@@ -54,24 +54,30 @@ def make_user(method, plan, profile=UserProfile("test"), seed=0, ambiguous=False
     return user
 
 
+JUDGE_STEPS = 15  # DecisionRules.judge_time_s = 1.5 s at 10 Hz
+
+
 def test_lilac_user_instructs_corrects_the_missing_direction_and_ends_the_correction():
-    plan = FixedPlan(0.08 * correction_twist_base("left"))
+    plan = FixedPlan(0.08 * correction_twist_base("forward"))
     user = make_user("lilac", plan)
     first = user.poll(observation(0), None)
     assert first.utterance in VOCABULARY.phrasings["pick-banana"]
+    # the instruction's space goes forward as wanted: judged understood, nothing said
+    assert all(user.poll(observation(step), X_AND_Z).utterance is None for step in range(1, 1 + JUDGE_STEPS))
+    plan.twist = 0.08 * correction_twist_base("left")
     said = []
-    for step in range(1, 12):  # the space offers x and z only: nothing goes left
+    for step in range(16, 27):  # the space offers x and z only: nothing goes left
         said.append(user.poll(observation(step), X_AND_Z).utterance)
     corrections = [text for text in said if text is not None]
     assert len(corrections) == 1 and corrections[0] in VOCABULARY.phrasings["left"]
-    assert said.index(corrections[0]) == 7  # stuck for 0.8 s = 8 steps (steps 1..8)
-    assert user.correction_active and user.corrections == 1
+    assert said.index(corrections[0]) == 7  # stuck for 0.8 s = 8 steps (steps 16..23)
+    assert user.correction_active and user.corrections == 1 and user.restatements == 0
     # in the correction's space it can go left: z follows, and no further words
-    step_input = user.poll(observation(12), Y_AND_Z)
+    step_input = user.poll(observation(27), Y_AND_Z)
     np.testing.assert_allclose(step_input.z, [0.8, 0.0], atol=1e-9)
     assert step_input.utterance is None and not step_input.end_correction
     plan.twist = 0.08 * correction_twist_base("up")  # "left" is no longer needed
-    ends = [user.poll(observation(13 + k), Y_AND_Z).end_correction for k in range(4)]
+    ends = [user.poll(observation(28 + k), Y_AND_Z).end_correction for k in range(4)]
     assert ends == [False, False, True, False]  # misaligned for 0.3 s, then the button
     assert not user.correction_active
     assert any("ended the correction (left: no longer needed)" in text for _, text in user.events)
@@ -81,9 +87,10 @@ def test_lila_and_nolang_users_never_correct():
     for method in ("lila", "nolang"):
         user = make_user(method, FixedPlan(0.08 * correction_twist_base("left")))
         inputs = [user.poll(observation(step), X_AND_Z) for step in range(30)]
-        utterances = [i.utterance for i in inputs if i.utterance is not None]
+        spoken_at = [step for step, i in enumerate(inputs) if i.utterance is not None]
         assert user.corrections == 0
-        assert len(utterances) == (1 if method == "lila" else 0)
+        # LILA: the instruction, then (its space offered no progress for 1.5 s) the task again, once
+        assert spoken_at == ([0, JUDGE_STEPS] if method == "lila" else [])
 
 
 def test_unanswered_instruction_is_rephrased_and_ambiguous_first_utterance():
@@ -154,5 +161,29 @@ def test_observed_twist_from_two_observations():
 def test_no_correction_is_said_for_a_motion_no_correction_can_express():
     pitch_only = np.array([0.0, 0.0, 0.0, 0.0, 0.4, 0.0])  # wrist pitch: no pure correction names it
     user = make_user("lilac", FixedPlan(pitch_only))
-    utterances = [user.poll(observation(step), X_AND_Z).utterance for step in range(20)]
-    assert sum(u is not None for u in utterances) == 1 and user.corrections == 0  # only the instruction
+    utterances = [user.poll(observation(step), X_AND_Z).utterance for step in range(30)]
+    assert user.corrections == 0 and user.restatements == 1  # only the instruction, said twice
+    assert sum(u is not None for u in utterances) == 2
+
+
+def test_misunderstood_ambiguous_instruction_is_restated_specifically_once():
+    plan = FixedPlan(0.08 * correction_twist_base("left"))
+    user = make_user("lilac", plan, ambiguous=True)
+    utterances = [user.poll(observation(step), X_AND_Z).utterance for step in range(60)]
+    spoken = [(step, text) for step, text in enumerate(utterances) if text is not None]
+    assert spoken[0] == (0, spoken[0][1]) and spoken[0][1] in VOCABULARY.ambiguous["pick-banana"]
+    # watched for 1.5 s after speaking (steps 1..15), then restated
+    assert spoken[1][0] == JUDGE_STEPS and spoken[1][1] in VOCABULARY.phrasings["pick-banana"]
+    assert user.restatements == 1
+    assert any("restated the instruction (misunderstood)" in text for _, text in user.events)
+    # after the second judging window the user corrects instead of restating again
+    assert user.corrections >= 1 and spoken[2][1] in VOCABULARY.phrasings["left"]
+
+
+def test_user_gives_up_a_stalled_trial_but_not_a_moving_one():
+    stalled = make_user("nolang", FixedPlan(0.08 * correction_twist_base("left")))
+    presses = [stalled.poll(observation(step), X_AND_Z).stop for step in range(120)]
+    assert presses.index(True) == 99 and stalled.gave_up  # 10 s of no progress
+    assert any(text.startswith("gave up") for _, text in stalled.events)
+    moving = make_user("nolang", FixedPlan(0.08 * correction_twist_base("forward")))
+    assert not any(moving.poll(observation(step), X_AND_Z).stop for step in range(120)) and not moving.gave_up

@@ -4,7 +4,8 @@
     SimulatedUser (InputSource) -> teleop.session.run_session -> controller -> robot
 
 The episode ends when the task's physical success check passes, when the task reports a terminal
-failure, or at the task's time limit (failure cause "timeout"). The user only emits `UserInput`s;
+failure, at the task's time limit (failure cause "timeout"), or when the user gives up (presses
+stop: "gave-up"). The user only emits `UserInput`s;
 the runner only observes (task status, TCP path, what the user said) to fill the `EpisodeRecord`.
 
 `EpisodeRunner` keeps one controller per method (models are loaded once per process) and resets
@@ -30,9 +31,16 @@ from lilac_robot.users.profiles import profile_for_episode
 from lilac_robot.users.simulated import SimulatedUser
 from lilac_robot.users.vocabulary import Vocabulary
 from lilac_robot.world.scene import World
+from lilac_robot.world.tasks import TaskStatus
 
 DEFAULT_CONTROL_RATE_HZ = 10.0
 TIMEOUT_CAUSE = "timeout"
+GAVE_UP_CAUSE = "gave-up"
+
+
+def _session_cause(outcome: str) -> str:
+    """The failure cause of a session that ended without the task judging it."""
+    return {"max-steps": TIMEOUT_CAUSE, "stopped": GAVE_UP_CAUSE}.get(outcome, outcome)
 
 
 class EpisodeRunner:
@@ -74,19 +82,22 @@ class EpisodeRunner:
             if on_step is not None:
                 on_step(info, user, world)
 
+        ending: list[TaskStatus] = []
+
         def finished(_observation) -> str | None:
             status = backend.task_status
-            if status.success:
-                return "success"
-            return status.failure_cause
+            if status.done:
+                ending.append(status)  # judged now: stopping the robot afterwards must not change it
+                return "success" if status.success else status.failure_cause
+            return None
 
         task = backend.task
         max_steps = int(round(task.time_limit_s * self.control_rate_hz))
         result = run_session(robot, controller, user, max_steps=max_steps, until=finished, on_step=record_step)
+        status = ending[0] if ending else backend.task_status
         robot.close()
-        status = backend.task_status
         success = bool(status.success)
-        cause = None if success else (status.failure_cause or (TIMEOUT_CAUSE if result.outcome == "max-steps" else result.outcome))
+        cause = None if success else (status.failure_cause or _session_cause(result.outcome))
         positions = np.asarray(path)
         return EpisodeRecord(
             method=spec.method, task=spec.task, condition=spec.condition, user=profile.name, seed=spec.seed,

@@ -39,6 +39,14 @@ class DecisionRules:
         end_time_s: ... for this long.
         max_correction_s: a correction in force this long is ended regardless.
         rephrase_time_s: with no control space this long after speaking, say the instruction again.
+        judge_time_s: after an instruction takes effect the user watches its motion this long
+            before correcting anything; if the mean progress it offered stayed below
+            `stuck_progress`, the instruction was misunderstood and the user says the task again,
+            specifically (at most `max_restatements` times per episode).
+        max_restatements: see `judge_time_s`.
+        give_up_time_s: the user gives up (presses stop) when, over this long, progress stayed
+            below `stuck_progress` on at least `give_up_stuck_fraction` of the steps.
+        give_up_stuck_fraction: see `give_up_time_s`.
         mode_switch_margin: switch end-effector mode only if another mode's progress is better by this.
         mode_dwell_s: stay at least this long in a mode before judging it.
     """
@@ -52,6 +60,10 @@ class DecisionRules:
     end_time_s: float = 0.3
     max_correction_s: float = 5.0
     rephrase_time_s: float = 1.0
+    judge_time_s: float = 1.5
+    max_restatements: int = 1
+    give_up_time_s: float = 10.0
+    give_up_stuck_fraction: float = 0.9
     mode_switch_margin: float = 0.25
     mode_dwell_s: float = 0.3
 

@@ -9,6 +9,10 @@ the controller's current control space (what a person sees on the robot and the 
 2. *Speaks* the instruction at the start (methods with language): a phrasing of the task from the
    evaluation vocabulary, or, in the `ambiguous` condition, an underspecified one. If no control
    space appears within `rephrase_time_s` (the utterance was not understood) it says another.
+   Once the instruction takes effect it *judges* it for `judge_time_s`, correcting nothing: if
+   the motion it offered made too little progress on average, the instruction was
+   misunderstood (an ambiguous one grounded to the wrong object) and the user says the task
+   again, specifically, as a person would ("no, the banana into the basket").
 3. *Steers*: z* = the box-constrained least-squares z reproducing w through the control space
    (`decisions.best_joystick`); the achievable motion is a = B^T z*. Without a control space
    (imitation) a is the motion it sees the robot make.
@@ -23,6 +27,10 @@ the controller's current control space (what a person sees on the robot and the 
 6. *Switches modes* (end-effector control): stays at least `mode_dwell_s` in a mode; then, if a
    mode it has seen offers progress better by `mode_switch_margin`, presses "cycle" until it is
    there; if the current mode is stuck and not every mode has been seen, cycles to explore.
+
+7. *Gives up* (presses stop) when over the last `give_up_time_s` the control space offered too
+   little progress on nearly every step (`give_up_stuck_fraction`): no correction, mode or
+   restatement got it moving, as a study participant stops a stalled trial.
 
 Imperfections (`profiles.UserProfile`) act only on what leaves the user: smoothing and noise on z,
 a reaction delay on the whole `UserInput`, and occasionally the wrong phrasing for a correction.
@@ -161,6 +169,11 @@ class SimulatedUser:
         self._gripper_closed = False
         self._z = np.zeros(2)
         self._stuck_s = 0.0
+        self._recent_stuck: deque[bool] = deque(maxlen=max(1, int(round(self.rules.give_up_time_s / self.dt))))
+        self.gave_up = False
+        self.restatements = 0
+        self._judging_s: float | None = None
+        self._judged_progress: list[float] = []
         self._correction_intent: str | None = None
         self._correction_direction = np.zeros(6)
         self._in_correction_s = 0.0
@@ -214,6 +227,7 @@ class SimulatedUser:
                 first = self._instruction is None
                 self._instruction = utterance = self._instruction_text()
                 self._since_spoken_s = 0.0
+                self._start_judging()
                 self._say(t, utterance, "gave the instruction" if first else "rephrased the instruction")
 
         # Steering: the best z through the space in force, and what it achieves.
@@ -224,8 +238,14 @@ class SimulatedUser:
             z_target = np.zeros(2)
             achieved = observed_twist_base(self._previous, observation) if self._previous is not None else want_twist
         wants_motion = weighted_norm(want_twist, self.weights) >= self.rules.min_want_mps
-        stuck_now = wants_motion and progress(achieved, want_twist, self.weights) < self.rules.stuck_progress
+        progress_now = progress(achieved, want_twist, self.weights)
+        stuck_now = wants_motion and progress_now < self.rules.stuck_progress
         self._stuck_s = self._stuck_s + self.dt if stuck_now else 0.0
+        self._recent_stuck.append(stuck_now)
+        if self._gives_up(t):
+            return UserInput(stop=True)
+        if utterance is None and self._judging_s is not None and (space is not None or not self.traits.joystick):
+            utterance = self._judge_instruction(t, progress_now if wants_motion else None)
 
         # Gripper.
         wants_closed = float(self.want.gripper) > 0.5
@@ -235,7 +255,7 @@ class SimulatedUser:
             self._note(t, "closed the gripper" if wants_closed else "opened the gripper")
 
         # Corrections.
-        if self.traits.correction_end is not None and utterance is None and self._instruction is not None:
+        if self.traits.correction_end is not None and utterance is None and self._instruction is not None and self._judging_s is None:
             if self.correction_active:
                 end, utterance = self._maybe_end_correction(t, want_twist)
                 end_correction = end and self.traits.correction_end == "button"
@@ -254,6 +274,38 @@ class SimulatedUser:
             z = z + self.rng.normal(0.0, self.profile.input_noise_std, size=2)
         return UserInput(z=np.clip(z, -1.0, 1.0), gripper_toggle=gripper_toggle, end_correction=end_correction,
                          cycle_mode=cycle_mode, utterance=utterance)
+
+    def _start_judging(self) -> None:
+        self._judging_s = 0.0
+        self._judged_progress = []
+
+    def _judge_instruction(self, t: float, progress_now: float | None) -> str | None:
+        """Watch the instruction's motion; the specific task phrasing if it proved misunderstood."""
+        assert self._judging_s is not None
+        self._judging_s += self.dt
+        if progress_now is not None:
+            self._judged_progress.append(progress_now)
+        if not _reached(self._judging_s, self.rules.judge_time_s):
+            return None
+        self._judging_s = None
+        misunderstood = bool(self._judged_progress) and float(np.mean(self._judged_progress)) < self.rules.stuck_progress
+        if not misunderstood or self.restatements >= self.rules.max_restatements:
+            return None
+        self.restatements += 1
+        self._instruction = self._instruction_text()
+        self._since_spoken_s = 0.0
+        self._stuck_s = 0.0
+        self._start_judging()
+        self._say(t, self._instruction, "restated the instruction (misunderstood)")
+        return self._instruction
+
+    def _gives_up(self, t: float) -> bool:
+        window = self._recent_stuck
+        if self.gave_up or len(window) < window.maxlen or sum(window) < self.rules.give_up_stuck_fraction * len(window):
+            return self.gave_up
+        self.gave_up = True
+        self._note(t, f"gave up (no progress for {self.rules.give_up_time_s:g} s)")
+        return True
 
     def _start_correction(self, t: float, residual_twist: np.ndarray) -> str | None:
         """Say the correction naming the missing direction, or None if none expresses it."""

@@ -140,17 +140,19 @@ class TaskSpec:
     watches_pedestal: bool = False
 
 
+# 60 s for every task: the oracle driving end-effector modes takes up to ~30 s (the basket), a
+# noisier, slower study participant longer; simulated users give up on stalled trials before it.
 TASK_SPECS: Final[dict[str, TaskSpec]] = {
     spec.task_id: spec
     for spec in (
-        TaskSpec("pick-banana", "banana", ("banana", "basket"), 30.0, banana_in_basket),
-        TaskSpec("pick-fruit-basket", "basket", ("basket", "tray"), 30.0, lambda w: resting_on_tray(w, "basket")),
-        TaskSpec("pick-cereal", "bowl", ("bowl", "pedestal", "tray"), 30.0, lambda w: resting_on_tray(w, "bowl"), watches_pedestal=True),
+        TaskSpec("pick-banana", "banana", ("banana", "basket"), 60.0, banana_in_basket),
+        TaskSpec("pick-fruit-basket", "basket", ("basket", "tray"), 60.0, lambda w: resting_on_tray(w, "basket")),
+        TaskSpec("pick-cereal", "bowl", ("bowl", "pedestal", "tray"), 60.0, lambda w: resting_on_tray(w, "bowl"), watches_pedestal=True),
         TaskSpec(
             "pour-cereal",
             "cup",
             ("cup", "bowl"),
-            40.0,
+            60.0,
             lambda w: poured_and_resting(w, "bowl", objects.BOWL),
             target_container=("bowl", objects.BOWL),
             watches_pedestal=True,
@@ -159,7 +161,7 @@ TASK_SPECS: Final[dict[str, TaskSpec]] = {
             "pour-coffee",
             "cup",
             ("cup", "mug"),
-            40.0,
+            60.0,
             lambda w: poured_and_resting(w, "mug", objects.MUG),
             target_container=("mug", objects.MUG),
         ),

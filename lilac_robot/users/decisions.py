@@ -26,12 +26,14 @@ Missing direction
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
 
 DEFAULT_ANGULAR_WEIGHT_M_PER_RAD = 0.3
 _EPS = 1e-12
+_MAX_CONDITION = 1e8
 
 
 def twist_weights(angular_weight_m_per_rad: float = DEFAULT_ANGULAR_WEIGHT_M_PER_RAD) -> np.ndarray:
@@ -40,31 +42,44 @@ def twist_weights(angular_weight_m_per_rad: float = DEFAULT_ANGULAR_WEIGHT_M_PER
 
 
 def best_joystick(basis_twist_base: np.ndarray, want_twist_base: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """z* in [-1, 1]^2 whose twist B^T z best reproduces `want_twist_base` (see module docstring)."""
-    a = (np.asarray(basis_twist_base, dtype=float) * weights).T  # (6, k): column i = W B_i
+    """z* in [-1, 1]^2 whose twist B^T z best reproduces `want_twist_base` (see module docstring).
+
+    With G = A^T A and t = A^T W w (A = W B^T, 6 x 2) the objective is z^T G z - 2 t^T z. G is a
+    2 x 2 symmetric PSD matrix, so everything is closed form (this runs several times per
+    simulated step): the free minimiser G^-1 t when cond(G) < 1e8 and it lies in the box; else the
+    best of z = 0, the clipped minimum-norm minimiser G^+ t (= G^-1 t when well conditioned), and
+    the four edges (each a clipped 1-D least squares).
+    """
+    basis = np.asarray(basis_twist_base, dtype=float)
+    if basis.shape[0] != 2:
+        raise ValueError(f"a joystick drives a 2-D control space, got a basis of shape {basis.shape}")
+    a = basis * weights  # rows: W B_0, W B_1
     b = np.asarray(want_twist_base, dtype=float) * weights
-    gram, target = a.T @ a, a.T @ b
-    k = gram.shape[0]
+    g00, g01, g11 = float(a[0] @ a[0]), float(a[0] @ a[1]), float(a[1] @ a[1])
+    t0, t1 = float(a[0] @ b), float(a[1] @ b)
+    trace, det = g00 + g11, g00 * g11 - g01 * g01
+    largest = 0.5 * trace + math.sqrt(max(0.25 * trace * trace - det, 0.0))
+    if largest > 0.0 and det / largest * _MAX_CONDITION > largest:  # smallest eigenvalue = det / largest
+        free = ((g11 * t0 - g01 * t1) / det, (g00 * t1 - g01 * t0) / det)
+        if abs(free[0]) <= 1.0 and abs(free[1]) <= 1.0:
+            return np.array(free)
+    elif trace > _EPS:
+        free = tuple(np.linalg.pinv(np.array([[g00, g01], [g01, g11]])) @ np.array([t0, t1]))
+    else:
+        return np.zeros(2)  # no control space: nothing moves
 
-    def objective(z: np.ndarray) -> float:
-        return float(z @ gram @ z - 2.0 * target @ z)
+    def objective(z: tuple[float, float]) -> float:
+        return g00 * z[0] * z[0] + 2.0 * g01 * z[0] * z[1] + g11 * z[1] * z[1] - 2.0 * (t0 * z[0] + t1 * z[1])
 
-    if np.linalg.cond(gram) < 1e8:
-        z_free = np.linalg.solve(gram, target)
-        if np.all(np.abs(z_free) <= 1.0):
-            return z_free
-    candidates = [np.zeros(k), np.clip(np.linalg.lstsq(a, b, rcond=None)[0], -1.0, 1.0)]
-    for fixed in range(k):
-        for value in (-1.0, 1.0):
-            z = np.zeros(k)
-            z[fixed] = value
-            others = [i for i in range(k) if i != fixed]
-            for free in others:  # k = 2: exactly one free coordinate on each edge
-                if gram[free, free] > _EPS:
-                    rest = target[free] - gram[free, fixed] * value
-                    z[free] = np.clip(rest / gram[free, free], -1.0, 1.0)
-            candidates.append(z)
-    return min(candidates, key=objective)
+    candidates = [(0.0, 0.0), (_clip_unit(free[0]), _clip_unit(free[1]))]
+    for value in (-1.0, 1.0):  # edges z0 = +-1 (z1 free), then z1 = +-1 (z0 free)
+        candidates.append((value, _clip_unit((t1 - g01 * value) / g11) if g11 > _EPS else 0.0))
+        candidates.append((_clip_unit((t0 - g01 * value) / g00) if g00 > _EPS else 0.0, value))
+    return np.array(min(candidates, key=objective))
+
+
+def _clip_unit(value: float) -> float:
+    return min(1.0, max(-1.0, value))
 
 
 def progress(achieved_twist_base: np.ndarray, want_twist_base: np.ndarray, weights: np.ndarray) -> float:

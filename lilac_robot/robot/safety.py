@@ -156,18 +156,21 @@ def _short_repr(value: object, limit: int = 120) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _limit_norm(vector: np.ndarray, max_norm: float) -> tuple[np.ndarray, bool]:
-    """`vector` scaled down to norm <= max_norm keeping its direction; also whether it was scaled.
+def _limit_norm(x: float, y: float, z: float, max_norm: float) -> tuple[tuple[float, float, float], bool]:
+    """(x, y, z) scaled down to norm <= max_norm keeping its direction; also whether it was scaled.
 
-    Normalises by the largest component first so that huge finite inputs do not overflow.
+    Normalises by the largest component first so that huge finite inputs do not overflow (the
+    scaled vector's norm lies in [1, sqrt(3)]). Plain floats: a 3-vector costs less this way than
+    as numpy calls.
     """
-    largest = float(np.max(np.abs(vector)))
+    largest = max(abs(x), abs(y), abs(z))
     if largest == 0.0:
-        return vector, False
-    unit_scaled = vector / largest
-    if np.linalg.norm(unit_scaled) <= max_norm / largest:
-        return vector, False
-    return unit_scaled / np.linalg.norm(unit_scaled) * max_norm, True
+        return (x, y, z), False
+    ux, uy, uz = x / largest, y / largest, z / largest
+    unit_norm = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if unit_norm <= max_norm / largest:
+        return (x, y, z), False
+    return (ux / unit_norm * max_norm, uy / unit_norm * max_norm, uz / unit_norm * max_norm), True
 
 
 class SafetyFilter:
@@ -176,8 +179,8 @@ class SafetyFilter:
     def __init__(self, robot: Robot, limits: SafetyLimits | None = None, *, clock: Callable[[], float] = time.monotonic) -> None:
         self._robot = robot
         self.limits = limits if limits is not None else SafetyLimits()
-        self._workspace_lower_base = self.limits.workspace_lower_base
-        self._workspace_upper_base = self.limits.workspace_upper_base
+        self._workspace_lower_base = self.limits.workspace_min_base
+        self._workspace_upper_base = self.limits.workspace_max_base
         self._clock = clock
         self._lock = threading.RLock()
         self._counters = SafetyCounters()
@@ -264,18 +267,20 @@ class SafetyFilter:
             self._robot.close()
 
     def _limit(self, twist: np.ndarray) -> np.ndarray:
-        linear, linear_scaled = _limit_norm(twist[:3], self.limits.max_linear_speed)
-        angular, angular_scaled = _limit_norm(twist[3:], self.limits.max_angular_speed)
+        vx, vy, vz, wx, wy, wz = twist.tolist()
+        linear, linear_scaled = _limit_norm(vx, vy, vz, self.limits.max_linear_speed)
+        angular, angular_scaled = _limit_norm(wx, wy, wz, self.limits.max_angular_speed)
         if linear_scaled or angular_scaled:
             self._counters.speed_clipped += 1
-        position = np.asarray(self._robot.observe().ee_position_base, dtype=float)
+        position = np.asarray(self._robot.observe().ee_position_base, dtype=float).tolist()
         period_s = 1.0 / self._robot.control_rate_hz
-        lowest = np.minimum(0.0, (self._workspace_lower_base - position) / period_s)
-        highest = np.maximum(0.0, (self._workspace_upper_base - position) / period_s)
-        inside = np.clip(linear, lowest, highest)
-        if np.any(inside != linear):
+        inside = [
+            min(max(v, min(0.0, (lo - p) / period_s)), max(0.0, (hi - p) / period_s))
+            for v, p, lo, hi in zip(linear, position, self._workspace_lower_base, self._workspace_upper_base)
+        ]
+        if inside != list(linear):
             self._counters.workspace_clipped += 1
-        return np.concatenate([inside, angular])
+        return np.array([*inside, *angular])
 
     def _forward(self, twist_base: np.ndarray, gripper: float) -> None:
         self._robot.command(twist_base, gripper)

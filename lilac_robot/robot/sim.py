@@ -15,8 +15,8 @@ redundant DoF to stay near the home pose. Both limits bound each joint's step se
 reach DAQP as one box  lo <= qdot T <= hi  (lo, hi the tighter of the two per joint), and the QP
 is assembled from mink's task residuals into buffers allocated once: the same problem as
 `mink.solve_ik` with these tasks and limits, at a fraction of its per-call overhead. Within the period q_ref moves linearly at qdot
-(reference updated every `REFERENCE_SUBSTEPS` substeps) and the joint servos track it with
-velocity feed-forward (see `world/scene.py`). If contact holds the arm back by more than
+(the servos integrate their reference every substep, one `World.step` call per period) and the
+joint servos track it with velocity feed-forward (see `world/scene.py`). If contact holds the arm back by more than
 `RESYNC_ERROR_RAD` on any joint, q_ref restarts from the measured configuration, so a blocked
 arm never winds up.
 
@@ -25,10 +25,12 @@ Units: m, rad, s; twists (vx, vy, vz, wx, wy, wz) in m/s and rad/s, base frame.
 
 from __future__ import annotations
 
+import math
 from typing import Final
 
 import daqp
 import mink
+import mujoco
 import numpy as np
 
 from lilac_robot.errors import UserInputError
@@ -40,7 +42,6 @@ from lilac_robot.world.scene import ARM_JOINTS, HOME_JOINT_POSITIONS, PHYSICS_DT
 JOINT_SPEED_LIMITS_RAD_S: Final[np.ndarray] = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
 """FR3 maximum joint velocities (Franka's datasheet), rad/s."""
 MAX_CONTROL_RATE_HZ: Final[float] = 100.0
-REFERENCE_SUBSTEPS: Final[int] = 5  # the servo reference is refreshed at 100 Hz
 RESYNC_ERROR_RAD: Final[float] = 0.05
 POSTURE_COST: Final[float] = 1e-3
 # Per-period orientation errors (rad) are ~10x position errors (m) at the speeds used, so this
@@ -98,6 +99,9 @@ class TwistIK:
         self._weighted_jacobian, self._weighted_error = np.empty((rows, nv)), np.empty(rows)
         self._hessian, self._gradient = np.empty((nv, nv)), np.empty(nv)
         self._no_general_constraints = np.empty((0, nv))
+        self._tcp_site = model.site(TCP_SITE).id
+        self._tcp_quat, self._turn, self._target_quat = np.empty(4), np.empty(4), np.empty(4)
+        self._target_wxyz_xyz = np.empty(7)
         self._sense = np.zeros(nv, dtype=np.intc)
 
     def joint_velocities(self, q_ref: np.ndarray, twist_base: np.ndarray) -> np.ndarray:
@@ -108,13 +112,28 @@ class TwistIK:
         return self.solve()[:ARM_DOF]
 
     def set_target(self, q_ref: np.ndarray, twist_base: np.ndarray) -> None:
-        """Kinematics at q_ref (one mj_kinematics + mj_comPos) and the TCP target one period ahead."""
+        """Kinematics at q_ref (one mj_kinematics + mj_comPos) and the TCP target one period ahead.
+
+        The target's orientation is exp([w] T) R as the quaternion product
+        (cos(|w| T / 2), sin(|w| T / 2) w / |w|) (x) q(q_ref), computed with MuJoCo's routines.
+        """
         self._q[:ARM_DOF] = q_ref
         self.configuration.update(self._q)
-        current = self.configuration.get_transform_frame_to_world(TCP_SITE, "site")
-        rotation = mink.SO3.exp(twist_base[3:] * self.period_s) @ current.rotation()
-        translation = current.translation() + twist_base[:3] * self.period_s
-        self.frame_task.set_target(mink.SE3.from_rotation_and_translation(rotation, translation))
+        data = self.configuration.data
+        target = self._target_wxyz_xyz
+        mujoco.mju_mat2Quat(self._tcp_quat, data.site_xmat[self._tcp_site])
+        wx, wy, wz = twist_base[3:]
+        rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if rate > 0.0:
+            half_angle = 0.5 * rate * self.period_s
+            scale = math.sin(half_angle) / rate
+            self._turn[:] = (math.cos(half_angle), scale * wx, scale * wy, scale * wz)
+            mujoco.mju_mulQuat(self._target_quat, self._turn, self._tcp_quat)
+        else:
+            self._target_quat[:] = self._tcp_quat
+        target[:4] = self._target_quat
+        target[4:] = data.site_xpos[self._tcp_site] + twist_base[:3] * self.period_s
+        self.frame_task.set_target(mink.SE3(wxyz_xyz=target))
 
     def solve(self) -> np.ndarray:
         """(nv,) joint rates, rad/s: mink's QP for `tasks` and `limits` at the current target.
@@ -212,11 +231,6 @@ class SimRobot:
         self.substeps = substeps_per_period(self.control_rate_hz)
         self.world = world if world is not None else World()
         self.ik = TwistIK(self.substeps * PHYSICS_DT_S)
-        # The period in servo-reference chunks of REFERENCE_SUBSTEPS (the last may be shorter),
-        # and the time from the period's start to each chunk's end, s.
-        starts = np.arange(0, self.substeps, REFERENCE_SUBSTEPS)
-        self._chunk_substeps = np.diff(np.append(starts, self.substeps)).tolist()
-        self._chunk_ends_s = np.cumsum(self._chunk_substeps) * PHYSICS_DT_S
         self.task_id = task
         self._task = None
         self._q_ref = self.world.arm_joint_positions()
@@ -268,8 +282,8 @@ class SimRobot:
             ee_position_base=position,
             ee_quat_base=quat,
             gripper_width=world.gripper_width(),
-            object_positions_base={name: poses[i, :3] for i, name in enumerate(TRACKED_OBJECTS)},
-            object_quats_base={name: poses[i, 3:] for i, name in enumerate(TRACKED_OBJECTS)},
+            object_positions_base=dict(zip(TRACKED_OBJECTS, poses[:, :3])),
+            object_quats_base=dict(zip(TRACKED_OBJECTS, poses[:, 3:])),
         )
 
     def command(self, twist_base: np.ndarray, gripper: float) -> None:
@@ -283,11 +297,9 @@ class SimRobot:
         q_dot = self.ik.joint_velocities(self._q_ref, twist)
         self._gripper = float(gripper)
         world.set_gripper(self._gripper)
-        references = self._q_ref + np.outer(self._chunk_ends_s, q_dot)
-        for reference, chunk in zip(references, self._chunk_substeps):
-            world.set_arm_reference(reference, q_dot)
-            world.step(chunk)
-        self._q_ref = references[-1]
+        world.set_arm_reference(self._q_ref, q_dot)
+        world.step(self.substeps)
+        self._q_ref = self._q_ref + self.ik.period_s * q_dot
         if self._task is not None:
             self._task.evaluate(world)
 

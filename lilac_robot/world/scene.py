@@ -11,10 +11,13 @@ Physics: 500 Hz (dt = 0.002 s), implicit-fast integration, pyramidal friction co
 sleeping for bodies at rest (a sleeping island costs nothing until something awake touches it;
 this is what makes the scene cheap, so episodes start with every object at rest, the marbles
 already settled in the cup: `settled_cup_contents`). The arm has the MJCF's joint position
-servos (torque = kp (q_ref - q) - kv q_dot); `set_arm_reference(q_ref, q_dot_ref)` writes
-ctrl = q_ref + (kv / kp) q_dot_ref, which turns the servo into kp (q_ref - q) + kv (q_dot_ref -
-q_dot), so the arm tracks a moving reference without velocity lag. The gripper is the MJCF's
-tendon servo, ctrl 0 (closed) .. 255 (open, 0.04 m per finger).
+servos (torque = kp (r - q) - kv q_dot), made to integrate their own reference: each arm
+actuator's activation r (rad) moves at r_dot = ctrl (MuJoCo integrator dynamics, clamped to the
+joint range). `set_arm_reference(q_ref, q_dot_ref)` sets r = q_ref + (kv / kp) q_dot_ref and
+ctrl = q_dot_ref, which turns the servo into kp (q_ref(t) - q) + kv (q_dot_ref - q_dot) with
+q_ref(t) moving on at q_dot_ref every substep: the arm tracks a moving reference without velocity
+lag, and a whole control period is one `mj_step` call. The gripper is the MJCF's tendon servo,
+ctrl 0 (closed) .. 255 (open, 0.04 m per finger).
 """
 
 from __future__ import annotations
@@ -98,6 +101,7 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
     # MJCF's frictionloss would add seven always-active constraint rows for no behavioural change.
     for name in ARM_JOINTS:
         spec.joint(name).frictionloss = 0.0
+        _integrate_servo_reference(spec.actuator(name), spec.joint(name).range)
     _merge_fingertip_pads(spec)
     for geom in spec.geoms:
         if geom.parent.name in robot_bodies and (geom.contype or geom.conaffinity):
@@ -127,6 +131,21 @@ def _configure_robot(spec: mujoco.MjSpec) -> None:
     exclude = spec.add_exclude()
     exclude.bodyname1 = "world"
     exclude.bodyname2 = "fr3_link0"
+
+
+def _integrate_servo_reference(actuator: mujoco.MjsActuator, joint_range: np.ndarray) -> None:
+    """Make a position servo track its activation r, integrated from ctrl (r_dot = ctrl, rad/s).
+
+    The gains stay (force = kp r - kp q - kv q_dot); r is clamped to the joint range as the servo
+    target was, ctrl (a velocity) is not limited here: the IK bounds it. `actearly` makes a substep
+    use the reference at its end, r + ctrl dt.
+    """
+    actuator.dyntype = mujoco.mjtDyn.mjDYN_INTEGRATOR
+    actuator.actearly = True
+    actuator.inheritrange = 0.0
+    actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    actuator.actlimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    actuator.actrange = list(joint_range)
 
 
 def _merge_fingertip_pads(spec: mujoco.MjSpec) -> None:
@@ -291,9 +310,14 @@ def _fr3_spec() -> mujoco.MjSpec:
 def build_arm_model() -> mujoco.MjModel:
     """The FR3 arm and hand alone (with the `tcp` site): a kinematic model for inverse kinematics.
 
-    Its first 7 qpos are the arm joints, in the order of the scene's `ARM_JOINTS`. Read-only: shared.
+    Its first 7 qpos are the arm joints, in the order of the scene's `ARM_JOINTS`. The fingers'
+    coupling equality is left out: IK never moves the fingers, and an equality would make every
+    kinematics update also build its constraint. Read-only: shared.
     """
-    return _fr3_spec().compile()
+    spec = _fr3_spec()
+    for equality in list(spec.equalities):
+        spec.delete(equality)
+    return spec.compile()
 
 
 def build_model() -> mujoco.MjModel:
@@ -318,6 +342,7 @@ class World:
         self._arm_dof = np.array([self.model.joint(j).dofadr[0] for j in ARM_JOINTS])
         self._finger_qpos = np.array([self.model.joint(j).qposadr[0] for j in FINGER_JOINTS])
         self._arm_actuators = np.array([self.model.actuator(j).id for j in ARM_JOINTS])
+        self._arm_references = self.model.actuator_actadr[self._arm_actuators]
         self._gripper_actuator = self.model.actuator(GRIPPER_ACTUATOR).id
         self._gripper_ctrl_per_m = float(
             -self.model.actuator_biasprm[self._gripper_actuator, 1] / self.model.actuator_gainprm[self._gripper_actuator, 0]
@@ -395,8 +420,13 @@ class World:
 
     # ---------------------------------------------------------------- actuation
     def set_arm_reference(self, q_ref: np.ndarray, q_dot_ref: np.ndarray) -> None:
-        """Servo the arm to joint positions `q_ref` (rad) moving at `q_dot_ref` (rad/s)."""
-        self.data.ctrl[self._arm_actuators] = q_ref + self._velocity_feedforward_s * q_dot_ref
+        """Servo the arm to joint positions `q_ref` (rad) now, moving on at `q_dot_ref` (rad/s).
+
+        The reference keeps moving at `q_dot_ref` through every following substep until the next
+        call (pass zeros to hold `q_ref`); it stops at the joint limits.
+        """
+        self.data.act[self._arm_references] = q_ref + self._velocity_feedforward_s * q_dot_ref
+        self.data.ctrl[self._arm_actuators] = q_dot_ref
 
     def set_gripper(self, command: float) -> None:
         """Gripper command: 0 open .. 1 closed.
@@ -465,7 +495,8 @@ class World:
 
     def gripper_width(self) -> float:
         """Distance between the fingers, m (sum of the two finger joint positions)."""
-        return float(np.sum(self.data.qpos[self._finger_qpos]))
+        left, right = self.data.qpos[self._finger_qpos].tolist()
+        return left + right
 
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) m and orientation (w, x, y, z) of a tracked object, base frame."""

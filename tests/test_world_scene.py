@@ -118,3 +118,38 @@ def test_a_welded_grip_switches_finger_contacts_off_and_holds_the_fingers_at_the
     robot.command(np.zeros(6), 0.0)
     assert world.grasp.held_object is None
     np.testing.assert_array_equal(world.model.geom_conaffinity, conaffinity_open)
+
+
+def test_worlds_never_share_a_model_and_a_released_model_comes_back_as_compiled() -> None:
+    from lilac_robot.world import scene
+
+    first, second = World(seed=3), World(seed=3)
+    assert first.model is not second.model
+    # What a held grasp and a careless caller change on the first World's model ...
+    first.model.geom_conaffinity[:] = 0
+    first.model.eq_data[:] = 1.0
+    first.model.opt.timestep = 0.01
+    assert second.model.opt.timestep == scene.PHYSICS_DT_S and np.any(second.model.geom_conaffinity)
+    released = id(first.model)  # the pool keeps the object alive, so its id stays unique
+    del first
+    third = World(seed=3)  # ... is undone when its model is handed out again
+    assert id(third.model) == released and third.model is not second.model
+    assert third.model.opt.timestep == scene.PHYSICS_DT_S
+    np.testing.assert_array_equal(third.model.geom_conaffinity, second.model.geom_conaffinity)
+    np.testing.assert_array_equal(third.model.eq_data, second.model.eq_data)
+    # Stepped in turns, with the gripper closing on nothing, the two Worlds stay identical.
+    for w in (second, third):
+        w.reset(3)
+        w.set_arm_reference(HOME_JOINT_POSITIONS, np.full(7, 0.05))
+        w.set_gripper(1.0)
+    for _ in range(20):
+        second.step(10)
+        third.step(10)
+    np.testing.assert_array_equal(second.get_state(), third.get_state())
+
+
+def test_a_model_someone_still_holds_is_not_handed_out_again() -> None:
+    world = World(seed=1)
+    kept = world.model
+    del world
+    assert World(seed=1).model is not kept

@@ -217,6 +217,11 @@ def _set_physics_options(spec: mujoco.MjSpec) -> None:
     # improvement: together they keep a scene where most objects stand still cheap to step.
     spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.option.tolerance = 1e-5
+    # Conjugate gradient rather than Newton: the same convex problem to the same tolerance, and
+    # here cheaper per step (min-of-10 over held-object states: -15% with the cup and marbles held,
+    # -4..-11% carrying a pick object), since Newton factorises the whole island's Hessian (arm,
+    # welded object and the marbles resting in it: ~39 DoF) on every step.
+    spec.option.solver = mujoco.mjtSolver.mjSOL_CG
 
 
 @functools.lru_cache(maxsize=1)
@@ -412,6 +417,7 @@ class World:
         self._is_arm_body[[self.model.body(n).id for n in ARM_BODIES if not n.endswith("finger")]] = True
         self._is_robot_body = np.zeros(self.model.nbody, dtype=bool)
         self._is_robot_body[[self.model.body(n).id for n in ("fr3_link0", *ARM_BODIES)]] = True
+        self._is_arm_geom = self._is_arm_body[self.model.geom_bodyid]
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.layout: Layout = sample_layout(seed, condition)
         self.reset(seed, condition)
@@ -581,7 +587,10 @@ class World:
         """(robot body, other body) for each contact of the arm or hand (fingers excluded) with the scene."""
         if self.data.ncon == 0:
             return []
-        bodies = self.model.geom_bodyid[self.data.contact.geom]  # (ncon, 2)
+        geoms = self.data.contact.geom  # (ncon, 2)
+        if not self._is_arm_geom[geoms].any():
+            return []
+        bodies = self.model.geom_bodyid[geoms]
         found = []
         for robot_side in (0, 1):
             robot_body, other = bodies[:, robot_side], bodies[:, 1 - robot_side]

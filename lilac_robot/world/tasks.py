@@ -122,9 +122,19 @@ def marbles_poured(world: World, target: str, shape: objects.ContainerShape) -> 
 
 
 def poured_and_resting(world: World, target: str, shape: objects.ContainerShape) -> bool:
-    """At least `MARBLE_FRACTION_FOR_SUCCESS` of the marbles were poured into `target` and rest there."""
-    resting = world.marble_speeds() < MARBLE_RESTING_SPEED_M_S
-    return bool((marbles_poured(world, target, shape) & resting).mean() >= MARBLE_FRACTION_FOR_SUCCESS)
+    """At least `MARBLE_FRACTION_FOR_SUCCESS` of the marbles were poured into `target` and rest there.
+
+    The masks are evaluated from the cheapest exit on (too few inside the target is the usual
+    answer while the cup is carried); the result is the full test's.
+    """
+    counted = marbles_inside(world, target, shape)
+    if counted.mean() < MARBLE_FRACTION_FOR_SUCCESS:
+        return False
+    counted &= world.marble_speeds() < MARBLE_RESTING_SPEED_M_S
+    if counted.mean() < MARBLE_FRACTION_FOR_SUCCESS:
+        return False
+    counted &= ~marbles_inside(world, "cup", objects.CUP)
+    return bool(counted.mean() >= MARBLE_FRACTION_FOR_SUCCESS)
 
 
 @dataclass(frozen=True)
@@ -224,9 +234,11 @@ class Task:
         return None
 
     def _spilled(self, world: World) -> bool:
+        airborne = world.marble_positions()[:, 2] > LIFTED_M + objects.MARBLE_RADIUS_M
+        if airborne.mean() >= MARBLE_FRACTION_FOR_SUCCESS:  # enough could still land in the target
+            return False
         name, shape = self.spec.target_container
         retained = marbles_inside(world, name, shape) | marbles_inside(world, "cup", objects.CUP)  # poured or in the cup
-        airborne = world.marble_positions()[:, 2] > LIFTED_M + objects.MARBLE_RADIUS_M
         could_still_succeed = (retained | airborne).mean()
         return could_still_succeed < MARBLE_FRACTION_FOR_SUCCESS
 

@@ -12,8 +12,16 @@ checks), so an imperfectly driven robot still gets a sensible desired command:
   expects and the grasp point is at the TCP;
 * a finished placement is recognised from the object's pose (e.g. the banana inside the basket);
 * the only memory is the previous gripper width (to see that closing has stopped), the previous
-  phase (hysteresis between lifting and transporting), the pour dwell (control steps spent at the
-  pour angle) and whether the pour has been done.
+  phase (hysteresis between lifting and transporting, and while lowering onto and closing on a
+  grasp), the pour dwell (control steps spent at the pour angle) and whether the pour has been done.
+
+Grasping. The hand hovers `HOVER_M` above the grasp point, then lowers only when its lateral
+error is within a tolerance set by the clearance the open fingers leave around the object
+(0.7 x clearance, 2 mm .. 1 cm: ~3.4 mm for the cup, whose 7 cm body leaves 5 mm a side). Once
+lowering, twice that error is tolerated, and beyond it the hand *aligns* sideways at its height
+(while still above the object) instead of rising back to the hover point: a person steering the
+hand, who cannot reproduce the commanded twist exactly, would otherwise see the wanted motion flip
+between down and up. Once closing, a drift of up to 15 mm / 0.15 rad keeps the fingers closing.
 
 Control law. Target TCP pose (p*, q*) per phase; twist v = clip(K_LIN (p* - p), V_MAX),
 w = clip(K_ROT rotvec(q* q^-1), W_MAX), base frame. Grasp orientations are "hand down, yawed by
@@ -61,6 +69,12 @@ CARRY_BOTTOM_Z_M: Final[float] = 0.20  # carried objects' bottoms clear the bowl
 LIFT_START_BELOW_M: Final[float] = 0.04  # start lifting when this far below carry height ...
 LIFT_END_BELOW_M: Final[float] = 0.01  # ... and keep lifting until this close to it
 OPEN_WIDTH_M: Final[float] = 0.075
+OPEN_GAP_M: Final[float] = 0.0798  # between the finger pads of the open hand
+AT_GRASP_M: Final[float] = 0.006  # start closing within this of the grasp point ...
+YAW_TOLERANCE_RAD: Final[float] = 0.08  # ... and this of its yaw (also to start lowering)
+CLOSING_DRIFT_M: Final[float] = 0.015  # once closing (or lowering, for the yaw), keep on within these
+CLOSING_YAW_DRIFT_RAD: Final[float] = 0.15
+ALIGN_ABOVE_M: Final[float] = 0.035  # the TCP this far above the grasp point is still above the object
 POUR_ANGLE_RAD: Final[float] = math.radians(110.0)
 POUR_DWELL_S: Final[float] = 1.5
 POUR_BOTTOM_CLEARANCE_M: Final[float] = 0.02  # upright cup's bottom above the target's rim at the pour pose
@@ -113,6 +127,12 @@ class PourFrame:
     tilt: float
     edge: np.ndarray
     edge_target: np.ndarray
+
+
+def _lowering_tolerance(grasp: Grasp) -> float:
+    """Lateral TCP error (m) within which the open hand may lower onto `grasp` (module docstring)."""
+    clearance = (OPEN_GAP_M - grasp.width) / 2
+    return min(0.01, max(0.002, 0.7 * clearance))
 
 
 def _closed_on_nothing_below(grasp: Grasp) -> float:
@@ -271,15 +291,24 @@ class ScriptedExpert:
         """Not holding the object: open, approach from above, descend, close."""
         tcp = obs.ee_position_base
         yaw_error = abs(_wrap_half_turn(grasp.yaw - _hand_yaw(obs)))
-        at_grasp = np.linalg.norm(grasp.point - tcp) < 0.006 and yaw_error < 0.08
+        closing = self.phase == "close"
+        at_grasp = (np.linalg.norm(grasp.point - tcp) < (CLOSING_DRIFT_M if closing else AT_GRASP_M)
+                    and yaw_error < (CLOSING_YAW_DRIFT_RAD if closing else YAW_TOLERANCE_RAD))
         if at_grasp and obs.gripper_width > _closed_on_nothing_below(grasp):
             return self._go(obs, "close", grasp.point, _hand_down(grasp.yaw), GRIPPER_CLOSED, V_FINE)
         if obs.gripper_width < OPEN_WIDTH_M:
             return self._go(obs, "open-gripper", tcp, _hand_down(grasp.yaw), GRIPPER_OPEN)
         horizontal_error = float(np.hypot(*(grasp.point[:2] - tcp[:2])))
         hover = grasp.point + np.array([0.0, 0.0, HOVER_M])
-        if horizontal_error < 0.01 and yaw_error < 0.08 and tcp[2] < hover[2] + 0.02:
-            return self._go(obs, "descend", grasp.point, _hand_down(grasp.yaw), GRIPPER_OPEN, V_FINE)
+        lowering = self.phase in ("descend", "align")
+        if yaw_error < (CLOSING_YAW_DRIFT_RAD if lowering else YAW_TOLERANCE_RAD) and tcp[2] < hover[2] + 0.02:
+            tolerance = _lowering_tolerance(grasp)
+            around_object = tcp[2] <= grasp.point[2] + ALIGN_ABOVE_M
+            if horizontal_error < tolerance or (self.phase == "descend" and (horizontal_error < 2 * tolerance or around_object)):
+                return self._go(obs, "descend", grasp.point, _hand_down(grasp.yaw), GRIPPER_OPEN, V_FINE)
+            if lowering:
+                beside = np.array([grasp.point[0], grasp.point[1], tcp[2]])
+                return self._go(obs, "align", beside, _hand_down(grasp.yaw), GRIPPER_OPEN, V_FINE)
         if horizontal_error > 0.03 and tcp[2] < hover[2] - 0.03:
             hover = np.array([tcp[0], tcp[1], hover[2]])  # rise before moving sideways
         return self._go(obs, "approach", hover, _hand_down(grasp.yaw), GRIPPER_OPEN)

@@ -121,7 +121,9 @@ def _as_real_vector(value: object, length: int) -> np.ndarray | None:
         return None
     if array.shape != (length,) or array.dtype.kind not in "iuf":
         return None
-    with np.errstate(over="ignore"):
+    if array.dtype == np.float64:
+        return array.copy()
+    with np.errstate(over="ignore"):  # e.g. a longdouble beyond float64's range becomes inf (and is rejected)
         return array.astype(np.float64)
 
 
@@ -130,7 +132,7 @@ def _validated(twist_base: object, gripper: object) -> tuple[np.ndarray, float] 
     twist = _as_real_vector(twist_base, TWIST_DIM)
     if twist is None:
         return f"the twist must be 6 real numbers (vx, vy, vz m/s, wx, wy, wz rad/s), got {_short_repr(twist_base)}"
-    if not np.all(np.isfinite(twist)):
+    if not np.isfinite(twist).all():
         return f"the twist has NaN or infinite entries: {twist.tolist()}"
     gripper_value = _as_gripper_value(gripper)
     if gripper_value is None or not GRIPPER_OPEN <= gripper_value <= GRIPPER_CLOSED:  # NaN fails this too

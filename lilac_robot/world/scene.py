@@ -486,7 +486,7 @@ class World:
         While the grasp assist holds an object the servo holds the opening of the moment it
         engaged instead (see `grasp.py`), until the command opens the gripper.
         """
-        self._gripper_command = float(np.clip(command, 0.0, 1.0))
+        self._gripper_command = min(max(float(command), 0.0), 1.0)
         self._apply_gripper_ctrl()
 
     def _apply_gripper_ctrl(self) -> None:
@@ -556,6 +556,11 @@ class World:
             raise KeyError(f"unknown object {name!r}; tracked objects: {', '.join(objects.TRACKED_OBJECTS)}")
         adr = self._free_qpos[name]
         return self.data.qpos[adr : adr + 3].copy(), self.data.qpos[adr + 3 : adr + 7].copy()
+
+    def object_quat(self, name: str) -> tuple[float, float, float, float]:
+        """Orientation (w, x, y, z) of a tracked object, base frame, as floats."""
+        adr = self._free_qpos[name]
+        return tuple(self.data.qpos[adr + 3 : adr + 7].tolist())
 
     def object_linear_speed(self, name: str) -> float:
         """Speed of an object's body origin, m/s."""

@@ -84,7 +84,7 @@ def _rotation(quat: np.ndarray) -> np.ndarray:
 
 def tilt_rad(world: World, name: str) -> float:
     """Angle between the object's z axis and base +z, rad: acos(R_zz) = acos(1 - 2 (x^2 + y^2))."""
-    _, x, y, _ = world.object_pose(name)[1]
+    _, x, y, _ = world.object_quat(name)
     return math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (x * x + y * y))))
 
 
@@ -111,9 +111,18 @@ def marbles_inside(world: World, container: str, shape: objects.ContainerShape) 
     """(NUM_MARBLES,) mask: centre inside `container`'s interior cylinder (radius < inner radius,
     0 < local z < rim height, in the container's own frame, whatever its pose)."""
     position, quat = world.object_pose(container)
-    local = (world.marble_positions() - position) @ _rotation(quat)
-    radial_squared = local[:, 0] ** 2 + local[:, 1] ** 2
-    return (radial_squared < shape.inner_radius**2) & (local[:, 2] > 0.0) & (local[:, 2] < shape.height)
+    px, py, pz = position.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rotation(quat).tolist()
+    radius_squared, height = shape.inner_radius**2, shape.height
+    inside = []
+    # Eight marbles: plain floats cost a fraction of the numpy calls a vectorised test needs.
+    for x, y, z in world.marble_positions().tolist():
+        dx, dy, dz = x - px, y - py, z - pz
+        local_x = r00 * dx + r10 * dy + r20 * dz  # local = R^T (marble - container)
+        local_y = r01 * dx + r11 * dy + r21 * dz
+        local_z = r02 * dx + r12 * dy + r22 * dz
+        inside.append(local_x * local_x + local_y * local_y < radius_squared and 0.0 < local_z < height)
+    return np.array(inside)
 
 
 def marbles_poured(world: World, target: str, shape: objects.ContainerShape) -> np.ndarray:
@@ -188,14 +197,16 @@ class Task:
         self.time_limit_s = spec.time_limit_s
         self.status = TaskStatus(success=False)
         self._start_time_s = 0.0
-        self._start_positions = np.zeros((len(objects.TRACKED_OBJECTS), 3))  # TRACKED_OBJECTS order
+        # Per-step checks read positions as Python floats: a few numpy calls on (7, 3) arrays cost
+        # more than the arithmetic itself.
+        self._start_positions: list[list[float]] = [[0.0, 0.0, 0.0]] * len(objects.TRACKED_OBJECTS)  # TRACKED_OBJECTS order
         self._carried_index = objects.TRACKED_OBJECTS.index(spec.carried)
-        self._uninvolved = np.array([name not in spec.involved for name in objects.TRACKED_OBJECTS])
+        self._uninvolved = [i for i, name in enumerate(objects.TRACKED_OBJECTS) if name not in spec.involved]
         self._carried_lifted = False
 
     def reset(self, world: World) -> None:
         self._start_time_s = world.time_s
-        self._start_positions = world.tracked_object_positions()
+        self._start_positions = world.tracked_object_positions().tolist()
         self._carried_lifted = False
         self.status = TaskStatus(success=False)
 
@@ -213,18 +224,19 @@ class Task:
 
     def _failure_cause(self, world: World) -> str | None:
         carried = self.spec.carried
-        positions = world.tracked_object_positions()
-        height = positions[self._carried_index, 2]
-        lifted_height = self._start_positions[self._carried_index, 2] + LIFTED_M
+        positions = world.tracked_object_positions().tolist()
+        height = positions[self._carried_index][2]
+        lifted_height = self._start_positions[self._carried_index][2] + LIFTED_M
         if height > lifted_height:
             self._carried_lifted = True
         if height < OFF_TABLE_Z_M or (self._carried_lifted and height < lifted_height and is_resting(world, carried)):
             return "object-dropped"
         if world.arm_contacts():
             return "collision"
-        pushed_squared = np.sum((positions[self._uninvolved] - self._start_positions[self._uninvolved]) ** 2, axis=1)
-        if np.any(pushed_squared > PUSHED_M**2):
-            return "collision"
+        for i in self._uninvolved:
+            (x, y, z), (x0, y0, z0) = positions[i], self._start_positions[i]
+            if (x - x0) ** 2 + (y - y0) ** 2 + (z - z0) ** 2 > PUSHED_M**2:
+                return "collision"
         if self.spec.watches_pedestal and tilt_rad(world, "pedestal") > TOPPLED_RAD:
             return "pedestal-toppled"
         if self.spec.target_container is not None and self._spilled(world):
@@ -235,7 +247,7 @@ class Task:
 
     def _spilled(self, world: World) -> bool:
         airborne = world.marble_positions()[:, 2] > LIFTED_M + objects.MARBLE_RADIUS_M
-        if airborne.mean() >= MARBLE_FRACTION_FOR_SUCCESS:  # enough could still land in the target
+        if np.count_nonzero(airborne) >= MARBLE_FRACTION_FOR_SUCCESS * objects.NUM_MARBLES:  # enough could still land in the target
             return False
         name, shape = self.spec.target_container
         retained = marbles_inside(world, name, shape) | marbles_inside(world, "cup", objects.CUP)  # poured or in the cup

@@ -94,9 +94,10 @@ class TwistIK:
         self._speed_lower, self._speed_upper = _step_box(self.limits[1], self.configuration, period_s)
         self._position_box = _PositionBox(self.position_limit, self.configuration, period_s)
         self._lower, self._upper = np.empty(nv), np.empty(nv)
-        self.frame_task.set_target(self.configuration.get_transform_frame_to_world(TCP_SITE, "site"))  # to size the buffers
-        rows = sum(len(task.compute_qp_residual(self.configuration)[1]) for task in self.tasks)
-        self._weighted_jacobian, self._weighted_error = np.empty((rows, nv)), np.empty(rows)
+        # The posture task's Jacobian is the identity whatever q (mink's PostureTask, no free
+        # joints here), so its cost-weighted Jacobian W_p and its Hessian term W_p^T W_p are constant.
+        self._posture_weighted_jacobian = self.posture_task.compute_qp_residual(self.configuration)[0]
+        self._posture_hessian = self._posture_weighted_jacobian.T @ self._posture_weighted_jacobian
         self._hessian, self._gradient = np.empty((nv, nv)), np.empty(nv)
         self._no_general_constraints = np.empty((0, nv))
         self._tcp_site = model.site(TCP_SITE).id
@@ -141,17 +142,19 @@ class TwistIK:
         With W, e the stacked cost-weighted task Jacobians and errors and mu their
         Levenberg-Marquardt terms:  min_dq 1/2 dq^T (W^T W + (damping + mu) I) dq - (e^T W) dq
         subject to the box of both limits; returns dq / T. Raises `mink.NoSolutionFound`.
+        The frame task's rows come from mink's `compute_qp_residual`; the posture task's weighted
+        error is mink's cost * (-gain * e(q)) with e(q) from its `compute_error`, its weighted
+        Jacobian the constant W_p (so W^T W = W_f^T W_f + W_p^T W_p).
         """
-        row, mu = 0, IK_DAMPING
-        for task in self.tasks:
-            jacobian, error, task_mu = task.compute_qp_residual(self.configuration)
-            self._weighted_jacobian[row : row + len(error)] = jacobian
-            self._weighted_error[row : row + len(error)] = error
-            row += len(error)
-            mu += task_mu
-        np.matmul(self._weighted_jacobian.T, self._weighted_jacobian, out=self._hessian)
+        posture = self.posture_task
+        frame_jacobian, frame_error, mu = self.frame_task.compute_qp_residual(self.configuration)
+        posture_error = posture.cost * (-posture.gain * posture.compute_error(self.configuration))
+        mu += IK_DAMPING + posture.lm_damping * float(posture_error @ posture_error)
+        np.matmul(frame_jacobian.T, frame_jacobian, out=self._hessian)
+        self._hessian += self._posture_hessian
         self._hessian.flat[:: self._hessian.shape[0] + 1] += mu
-        np.matmul(self._weighted_error, self._weighted_jacobian, out=self._gradient)
+        np.matmul(frame_error, frame_jacobian, out=self._gradient)
+        self._gradient += posture_error @ self._posture_weighted_jacobian
         np.negative(self._gradient, out=self._gradient)
         position_lower, position_upper = self._position_box.at(self.configuration.q)
         np.maximum(position_lower, self._speed_lower, out=self._lower)

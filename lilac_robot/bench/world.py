@@ -10,6 +10,11 @@ settles the marbles, is excluded. Reported per task and in total:
                             / all CPU s; the rest is the expert, the IK, the task checks and
                             the observations
 
+Also `world_build_ms`: building a `World` once the scene is compiled, with a fresh copy of the
+model (`fresh_model`, another World still holds the first) and with a released model handed out
+again (`reused_model`, the evaluation harness's one-World-per-episode case; see
+`world.scene.build_model`).
+
 On the shared 2-core machine other processes take turns on the cores, so the wall figure depends
 on the load as much as on the code: the CPU figure is what the code costs, and the 1/5/15-minute
 load averages before and after are recorded (run with `nice -n 0` when `uptime` is low).
@@ -30,6 +35,18 @@ WARMUP_SEED = 999
 
 def _load_averages() -> list[float]:
     return [round(value, 2) for value in os.getloadavg()]
+
+
+def _world_build_ms(world_class: type) -> dict[str, float]:
+    """Milliseconds to build a World with a fresh model copy, then with that model reused."""
+    started = time.perf_counter()
+    world = world_class(1)
+    fresh_s = time.perf_counter() - started
+    del world  # nothing else holds its model now
+    started = time.perf_counter()
+    world_class(2)
+    reused_s = time.perf_counter() - started
+    return {"fresh_model": round(fresh_s * 1e3, 1), "reused_model": round(reused_s * 1e3, 1)}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -73,6 +90,7 @@ def run(args: argparse.Namespace) -> dict:
         for key, value in (("sim", sim_s), ("wall", wall_s), ("cpu", cpu_s), ("physics", physics_cpu_s[0])):
             totals[key] += value
     return {
+        "world_build_ms": _world_build_ms(World),
         "real_time_factor": round(totals["sim"] / totals["wall"], 1),
         "cpu_real_time_factor": round(totals["sim"] / totals["cpu"], 1),
         "physics_cpu_share": round(totals["physics"] / totals["cpu"], 2),

@@ -21,7 +21,10 @@ error is within a tolerance set by the clearance the open fingers leave around t
 lowering, twice that error is tolerated, and beyond it the hand *aligns* sideways at its height
 (while still above the object) instead of rising back to the hover point: a person steering the
 hand, who cannot reproduce the commanded twist exactly, would otherwise see the wanted motion flip
-between down and up. Once closing, a drift of up to 15 mm / 0.15 rad keeps the fingers closing.
+between down and up. Reaching, the last few mm sideways go at a deliberate `V_ALIGN_MIN` and a
+hand tilt under `TILT_DEADBAND_RAD` is left alone: a wanted motion of a few mm/s dominated by a
+3-degree wrist roll is one nobody can follow. Once closing, a drift of up to 15 mm / 0.15 rad
+keeps the fingers closing.
 
 Control law. Target TCP pose (p*, q*) per phase; twist v = clip(K_LIN (p* - p), V_MAX),
 w = clip(K_ROT rotvec(q* q^-1), W_MAX), base frame. Grasp orientations are "hand down, yawed by
@@ -74,6 +77,8 @@ AT_GRASP_M: Final[float] = 0.006  # start closing within this of the grasp point
 YAW_TOLERANCE_RAD: Final[float] = 0.08  # ... and this of its yaw (also to start lowering)
 CLOSING_DRIFT_M: Final[float] = 0.015  # once closing (or lowering, for the yaw), keep on within these
 CLOSING_YAW_DRIFT_RAD: Final[float] = 0.15
+V_ALIGN_MIN: Final[float] = 0.02  # m/s: the last mm sideways onto a grasp, deliberately
+TILT_DEADBAND_RAD: Final[float] = 0.1  # hand tilt (roll/pitch) left alone while reaching for a grasp
 ALIGN_ABOVE_M: Final[float] = 0.035  # the TCP this far above the grasp point is still above the object
 POUR_ANGLE_RAD: Final[float] = math.radians(110.0)
 POUR_DWELL_S: Final[float] = 1.5
@@ -305,13 +310,12 @@ class ScriptedExpert:
             tolerance = _lowering_tolerance(grasp)
             around_object = tcp[2] <= grasp.point[2] + ALIGN_ABOVE_M
             if horizontal_error < tolerance or (self.phase == "descend" and (horizontal_error < 2 * tolerance or around_object)):
-                return self._go(obs, "descend", grasp.point, _hand_down(grasp.yaw), GRIPPER_OPEN, V_FINE)
+                return self._reach(obs, "descend", grasp.point, grasp.yaw, V_FINE)
             if lowering:
-                beside = np.array([grasp.point[0], grasp.point[1], tcp[2]])
-                return self._go(obs, "align", beside, _hand_down(grasp.yaw), GRIPPER_OPEN, V_FINE)
+                return self._reach(obs, "align", np.array([grasp.point[0], grasp.point[1], tcp[2]]), grasp.yaw, V_FINE)
         if horizontal_error > 0.03 and tcp[2] < hover[2] - 0.03:
             hover = np.array([tcp[0], tcp[1], hover[2]])  # rise before moving sideways
-        return self._go(obs, "approach", hover, _hand_down(grasp.yaw), GRIPPER_OPEN)
+        return self._reach(obs, "approach", hover, grasp.yaw)
 
     def _place_step(self, obs: Observation, grasp: Grasp, held: bool) -> Command:
         tcp = obs.ee_position_base
@@ -426,6 +430,21 @@ class ScriptedExpert:
         linear = _clip_norm(K_LIN * (np.asarray(position) - obs.ee_position_base), v_max)
         angular = _clip_norm(K_ROT * rotations.rotvec(rotations.multiply(quat, rotations.inverse(obs.ee_quat_base))), w_max)
         return Command(twist_base=np.concatenate([linear, angular]), gripper=gripper)
+
+    def _reach(self, obs: Observation, phase: str, position: np.ndarray, yaw: float, v_max: float = V_MAX) -> Command:
+        """`_go` to a hand-down pose above or at a grasp, as a person reaches: the last few mm
+        sideways at a deliberate `V_ALIGN_MIN` (never past the target in one control period), and a
+        hand tilt below `TILT_DEADBAND_RAD` left alone (it does not matter for lowering onto the grasp)."""
+        command = self._go(obs, phase, position, _hand_down(yaw), GRIPPER_OPEN, v_max)
+        twist = command.twist_base.copy()
+        lateral_error = np.asarray(position[:2]) - obs.ee_position_base[:2]
+        distance = float(np.hypot(*lateral_error))
+        speed = float(np.hypot(*twist[:2]))
+        if distance > 1e-6 and speed < V_ALIGN_MIN:
+            twist[:2] = lateral_error / distance * min(V_ALIGN_MIN, distance * self.control_rate_hz)
+        if float(np.hypot(*twist[3:5])) < K_ROT * TILT_DEADBAND_RAD:
+            twist[3:5] = 0.0
+        return Command(twist_base=twist, gripper=GRIPPER_OPEN)
 
     def _hold(self, obs: Observation, phase: str, gripper: float) -> Command:
         self.phase = phase

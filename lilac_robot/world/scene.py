@@ -7,8 +7,8 @@ the table (top at z = 0, the base frame's origin on it), a floor, lights, camera
 compensation on the arm (as the real arm's controller provides), the objects of `objects.py`,
 and the grasp-assist welds of `grasp.py`.
 
-Physics: 500 Hz (dt = 0.002 s), implicit-fast integration, pyramidal friction cones, island
-sleeping for bodies at rest (a sleeping island costs nothing until something awake touches it;
+Physics: 500 Hz (dt = 0.002 s), implicit-fast integration, pyramidal friction cones, the
+conjugate-gradient constraint solver, island sleeping for bodies at rest (a sleeping island costs nothing until something awake touches it;
 this is what makes the scene cheap, so episodes start with every object at rest, the marbles
 already settled in the cup: `settled_cup_contents`). The arm has the MJCF's joint position
 servos (torque = kp (r - q) - kv q_dot), made to integrate their own reference: each arm

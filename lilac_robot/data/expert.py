@@ -57,6 +57,7 @@ import numpy as np
 from lilac_robot.control.base import Command
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.base import GRIPPER_CLOSED, GRIPPER_OPEN, Observation
+from lilac_robot.robot.safety import SafetyLimits
 from lilac_robot.world import objects, rotations
 
 K_LIN: Final[float] = 2.5  # 1/s
@@ -79,7 +80,9 @@ CLOSING_DRIFT_M: Final[float] = 0.015  # once closing (or lowering, for the yaw)
 CLOSING_YAW_DRIFT_RAD: Final[float] = 0.15
 V_ALIGN_MIN: Final[float] = 0.02  # m/s: the last mm sideways onto a grasp, deliberately
 TILT_DEADBAND_RAD: Final[float] = 0.1  # hand tilt (roll/pitch) left alone while reaching for a grasp
-ALIGN_ABOVE_M: Final[float] = 0.035  # the TCP this far above the grasp point is still above the object
+ALIGN_ABOVE_M: Final[float] = 0.035
+WORKSPACE_MARGIN_M: Final[float] = 0.02  # a placement keeps the TCP this far inside the safety box
+TRAY_MARGIN_M: Final[float] = 0.05  # ... and the placed object's centre this far inside the tray  # the TCP this far above the grasp point is still above the object
 POUR_ANGLE_RAD: Final[float] = math.radians(110.0)
 POUR_DWELL_S: Final[float] = 1.5
 POUR_BOTTOM_CLEARANCE_M: Final[float] = 0.02  # upright cup's bottom above the target's rim at the pour pose
@@ -217,6 +220,8 @@ def _grasp(task_id: str, obs: Observation, pour: PourFrame | None = None) -> Gra
     axis = (pour or _pour_frame(task_id, obs)).axis
     return Grasp(point, _grasp_yaw_near(hand, math.atan2(axis[1], axis[0])), 2 * objects.CUP.outer_radius)
 
+
+_WORKSPACE: Final[SafetyLimits] = SafetyLimits()  # the default limits every backend runs under
 
 _CARRIED: Final[dict[str, str]] = {
     "pick-banana": "banana",
@@ -368,8 +373,28 @@ class ScriptedExpert:
         tray = np.asarray(obs.object_positions_base["tray"])
         top = tray + np.array([0.0, 0.0, objects.TRAY_SIZE_M[2]])
         if self.task_id == "pick-fruit-basket":
-            return top + np.array([0.0, 0.0, 0.012]), rotations.yaw(obs.object_quats_base["tray"])
-        return top + np.array([0.0, 0.0, 0.008]), None
+            return self._reachable_on_tray(obs, top + np.array([0.0, 0.0, 0.012])), rotations.yaw(obs.object_quats_base["tray"])
+        return self._reachable_on_tray(obs, top + np.array([0.0, 0.0, 0.008])), None
+
+    def _reachable_on_tray(self, obs: Observation, target: np.ndarray) -> np.ndarray:
+        """`target` (the tray's centre) moved, along the tray, just enough that the TCP holding the
+        carried object there stays `WORKSPACE_MARGIN_M` inside the safety filter's workspace box.
+
+        The TCP sits at a fixed offset from the held object (the bowl is held by its rim, 7 cm from
+        its centre), so a tray near the box's edge would otherwise ask the hand out of the box. The
+        object's centre stays `TRAY_MARGIN_M` inside the tray's footprint (the success check wants
+        it over the tray)."""
+        offset = obs.ee_position_base - np.asarray(obs.object_positions_base[self.carried])
+        lower = np.asarray(_WORKSPACE.workspace_min_base) + WORKSPACE_MARGIN_M - offset
+        upper = np.asarray(_WORKSPACE.workspace_max_base) - WORKSPACE_MARGIN_M - offset
+        reachable = target.copy()
+        reachable[:2] = np.clip(target[:2], lower[:2], upper[:2])
+        tray_quat = obs.object_quats_base["tray"]
+        local = rotations.rotate(rotations.inverse(tray_quat), reachable - target)
+        half = np.array(objects.TRAY_SIZE_M[:2]) / 2 - TRAY_MARGIN_M
+        local[:2] = np.clip(local[:2], -half, half)
+        local[2] = 0.0
+        return target + rotations.rotate(tray_quat, local)
 
     def _placed(self, obs: Observation) -> bool:
         """The carried object is where the task wants it (judged from poses only)."""

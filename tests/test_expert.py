@@ -30,6 +30,15 @@ def test_expert_solves_each_task_on_two_seeds(world: World, task_id: str) -> Non
         assert result.success, f"{task_id} seed {seed}: {result.failure_cause}"
 
 
+def test_expert_places_the_bowl_where_the_arm_may_reach_on_a_tray_at_the_workspace_edge() -> None:
+    """Shifted scene 1 puts the tray 0.53 m to the right: at its centre the TCP, holding the bowl by
+    its rim, would have to leave the safety filter's workspace box (y >= -0.55 m)."""
+    world = World(1, "shifted")
+    assert world.object_pose("tray")[0][1] < -0.48
+    result = rollout(SimRobot(world, task="pick-cereal"), "pick-cereal", 1)
+    assert result.success, result.failure_cause
+
+
 @pytest.mark.parametrize("task_id", ["pick-banana", "pour-cereal"])
 def test_expert_still_succeeds_when_its_commands_are_executed_badly(world: World, task_id: str) -> None:
     """A driver that follows the expert's twist at half speed, with noise and lost steps."""

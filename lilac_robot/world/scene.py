@@ -344,15 +344,29 @@ def build_model() -> mujoco.MjModel:
     bounding-volume and texture arrays above that size are never written by this package.
     """
     template = _compiled_scene()
+    unreferenced = _unreferenced_refcount()
     with _scene_models_lock:
         for model in _scene_models:
-            # References: the list, this loop variable and getrefcount's argument.
-            if sys.getrefcount(model) == 3:
+            if sys.getrefcount(model) == unreferenced:
                 _restore_from(model, template)
                 return model
         model = copy.copy(template)
         _scene_models.append(model)
         return model
+
+
+@functools.lru_cache(maxsize=1)
+def _unreferenced_refcount() -> int:
+    """What `sys.getrefcount` reports, in `build_model`'s loop, for a list item nothing else holds.
+
+    Measured on a probe rather than assumed (the list, the loop variable and the call's argument:
+    3 on CPython 3.10-3.13), so an interpreter that counts differently cannot make a model someone
+    still holds look free.
+    """
+    count = 0
+    for item in [object()]:
+        count = sys.getrefcount(item)
+    return count
 
 
 @functools.lru_cache(maxsize=1)

@@ -548,10 +548,12 @@ class World:
         return float(self.data.time)
 
     def arm_joint_positions(self) -> np.ndarray:
-        return self.data.qpos[self._arm_qpos].copy()
+        """(7,) arm joint angles, rad (a copy: indexing with an index array copies)."""
+        return self.data.qpos[self._arm_qpos]
 
     def arm_joint_velocities(self) -> np.ndarray:
-        return self.data.qvel[self._arm_dof].copy()
+        """(7,) arm joint rates, rad/s (a copy)."""
+        return self.data.qvel[self._arm_dof]
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """TCP position (3,) m and orientation (w, x, y, z), base frame."""

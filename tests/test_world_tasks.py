@@ -128,3 +128,13 @@ def test_time_limit_gives_timeout_and_failures_are_kept(world: World) -> None:
     assert task.evaluate(world).failure_cause == "timeout"
     assert task.evaluate(world).failure_cause == "timeout"
     assert set(FAILURE_CAUSES) >= {"object-dropped", "collision", "timeout"}
+
+
+@pytest.mark.parametrize("name, cause", [("banana", None), ("basket", "collision")])
+def test_the_hand_touching_the_carried_object_is_handling_it_anything_else_a_collision(world: World, name: str, cause) -> None:
+    task = make_task("pick-banana")  # carries the banana; the basket is involved but never touched
+    task.reset(world)
+    hand = world.data.body("hand").xpos.copy()
+    _move(world, name, hand - np.array([0.0, 0.0, 0.09]))  # pressed into the palm
+    assert ("hand", name) in world.arm_contacts()
+    assert task.evaluate(world).failure_cause == cause

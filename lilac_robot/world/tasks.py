@@ -23,8 +23,11 @@ Failure causes (`FAILURE_CAUSES`), the first one that happens is reported:
 
 * `object-dropped`: the carried object fell off the table, or it was lifted (> 3 cm above its
   start) and now rests, released, somewhere that is not a success;
-* `collision`: the arm or hand (not the fingers) touches the table or any object, or an object
-  the task does not involve has been pushed more than 5 cm from where it started;
+* `collision`: the arm or hand (not the fingers) touches the table or any object but the one
+  the task carries (touching that is part of handling it: a palm pressing on the cup's rim while
+  the fingers close; what such a touch does to it, a tip-over or a spill, is judged by the other
+  causes), or an object the task does not involve has been pushed more than 5 cm from where it
+  started;
 * `pedestal-toppled`: (pick-cereal, pour-cereal) the pedestal tilted more than 30 degrees;
 * `spilled`: (pour tasks) so many marbles lie low (centre < 3.8 cm above the table top) outside
   both the cup and the target that 60% can no longer be poured;
@@ -231,7 +234,7 @@ class Task:
             self._carried_lifted = True
         if height < OFF_TABLE_Z_M or (self._carried_lifted and height < lifted_height and is_resting(world, carried)):
             return "object-dropped"
-        if world.arm_contacts():
+        if any(other != carried for _, other in world.arm_contacts()):
             return "collision"
         for i in self._uninvolved:
             (x, y, z), (x0, y0, z0) = positions[i], self._start_positions[i]

@@ -13,8 +13,6 @@ import torch
 from lilac_robot.cli import main
 from lilac_robot.data.dataset import EpisodeWriter
 from lilac_robot.errors import UserInputError
-from lilac_robot.intents import TASK_IDS
-from lilac_robot.models.latent_axes import LATENT_AXES_FILE, restrict
 from lilac_robot.models.runs import WEIGHTS_FILE, load_run
 from lilac_robot.models.runtime import ImitationRuntime, LatentActionRuntime
 from lilac_robot.models.synthetic import synthetic_episodes
@@ -106,7 +104,6 @@ def test_runtime_basis_matches_the_reference_module_and_caches_corrections(lilac
     language = torch.as_tensor(runtime.index.embeddings[runtime.index.row_of(instruction.exemplar)])[None]
     with torch.no_grad():
         reference = runtime.model.bases(torch.as_tensor(runtime.normalised_state(observation))[None], language, torch.ones(1))[0].numpy()
-    reference = restrict(reference, runtime.latent_axes[instruction.exemplar])  # the run's demonstrated axes apply to every space
     np.testing.assert_allclose(basis, reference * runtime.action_scale, rtol=1e-4, atol=1e-7)
     z = np.array([0.3, -0.7])
     np.testing.assert_allclose(runtime.decode(observation, instruction, z), basis.T @ z, rtol=1e-5, atol=1e-9)
@@ -115,24 +112,6 @@ def test_runtime_basis_matches_the_reference_module_and_caches_corrections(lilac
     assert runtime.basis(_observation(rng), correction) is fixed  # state-independent, cached
     with pytest.raises(ValueError, match="accepted"):
         runtime.basis(observation, runtime.parse("what is the capital of France"))
-
-
-def test_a_correction_space_keeps_only_its_demonstrated_axis(lilac_run: Path) -> None:
-    """Pure corrections move along one direction: their spare latent axis is dropped (models.latent_axes)."""
-    runtime = LatentActionRuntime.load(lilac_run)
-    stored = json.loads((lilac_run / LATENT_AXES_FILE).read_text())
-    assert set(stored) == set(runtime.index.utterances)
-    left = [u for u, i in zip(runtime.index.utterances, runtime.index.intents) if i == "left" and stored[u] is not None]
-    instructions = [u for u, i in zip(runtime.index.utterances, runtime.index.intents) if i in TASK_IDS]
-    assert left and any(stored[u] is None for u in instructions)
-    parse = runtime.parse(left[0])
-    basis = runtime.basis(_observation(np.random.default_rng(2)), parse)
-    unrestricted = runtime.decoder.condition(runtime.index.embeddings[runtime.index.row_of(left[0])], 0.0).fixed_basis * runtime.action_scale
-    axis = np.asarray(stored[left[0]], dtype=np.float32)
-    np.testing.assert_allclose(basis[0], axis @ unrestricted, rtol=1e-5, atol=1e-8)
-    assert np.array_equal(basis[1], np.zeros(6))
-    # the kept axis is the correction's direction: +y (left) dominates its linear part
-    assert np.argmax(np.abs(basis[0][:3])) == 1
 
 
 def test_other_model_kinds_train_and_run(episodes, tmp_path: Path) -> None:

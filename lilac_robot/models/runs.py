@@ -11,8 +11,6 @@
       gate.json                   the default gate and its settings
       gate_learned.safetensors    the learned gate (always present: the other gates fall back to it)
       metrics.json                training status, losses and held-out quality
-      latent_axes.json            per exemplar, the latent axis its demonstrations use, or null for both
-                                  (`models.latent_axes`; written after training, optional when loading)
 
 `load_run` checks the schema version, the kind the caller expects and every tensor shape, and says
 in one sentence what does not fit.

@@ -15,8 +15,6 @@ gamma(l), beta(l) precomputed once per (exemplar, alpha); with alpha = 0 (or no 
 basis is state-independent and is computed once per utterance and cached. The torch module stays
 available (`run.model`) as the reference; the two agree to float32 precision (tested).
 Raw-unit basis: B_raw[i, j] = B[i, j] * action_scale[j] (actions are normalised by scale only).
-A run's `latent_axes.json` restricts the space of an exemplar whose demonstrations use one latent
-direction (pure corrections) to that axis: B' = [v^T B; 0] (`models.latent_axes.restrict`).
 """
 
 from __future__ import annotations
@@ -38,7 +36,6 @@ from lilac_robot.language.prompt_gate import PromptBackend, PromptGate
 from lilac_robot.language.utterance import screen_utterance
 from lilac_robot.errors import UserInputError
 from lilac_robot.models.features import LEGACY_STATE_FEATURES, state_vector
-from lilac_robot.models.latent_axes import load_latent_axes, restrict
 from lilac_robot.models.networks import LATENT_KINDS, UNIT_EPS, ImitationPolicy, LatentActionModel
 from lilac_robot.models.runs import Run, load_run
 from lilac_robot.robot.base import Observation
@@ -190,17 +187,16 @@ class NumpyLatentDecoder:
         half = out.shape[-1] // 2
         return (1.0 + out[:half]).astype(np.float32), out[half:].astype(np.float32)
 
-    def condition(self, language: np.ndarray, alpha: float, axis: np.ndarray | None = None) -> Conditioned:
-        """The per-utterance terms for an embedding (L,), a gate value (LILA/no-language use 1) and
-        the utterance's demonstrated latent axis (None: keep both, see `models.latent_axes`)."""
+    def condition(self, language: np.ndarray, alpha: float) -> Conditioned:
+        """The per-utterance terms for an embedding (L,) and a gate value (LILA/no-language use 1)."""
         alpha = float(alpha) if self.kind == "lilac" else 1.0
         gamma, beta = self.film_terms(language)
         offset = gamma * self.no_context_unit + beta
         if alpha == 0.0:
-            return Conditioned(alpha, None, None, restrict(self._head(offset, self.b1_w, self.b1_b), axis), axis)
+            return Conditioned(alpha, None, None, self._head(offset, self.b1_w, self.b1_b))
         first_weight = np.ascontiguousarray(self.b1_w * (gamma * np.float32(alpha))[None, :])
         first_bias = (self.b1_w @ offset + self.b1_b).astype(np.float32)
-        return Conditioned(alpha, first_weight, first_bias, None, axis)
+        return Conditioned(alpha, first_weight, first_bias, None)
 
     def _head(self, features: np.ndarray, first_weight: np.ndarray, first_bias: np.ndarray) -> np.ndarray:
         hidden = first_weight @ features
@@ -211,8 +207,7 @@ class NumpyLatentDecoder:
         return gram_schmidt(raw.reshape(self.latent_dim, self.action_dim))
 
     def bases(self, state_normalised: np.ndarray, conditioned: Conditioned) -> np.ndarray:
-        """(n, d) bases in normalised units for one normalised state (D,): orthonormal rows, or the
-        demonstrated axis and a zero row when the utterance's axis is set (`Conditioned.axis`)."""
+        """Orthonormal (n, d) bases in normalised units for one normalised state (D,)."""
         if conditioned.fixed_basis is not None:
             return conditioned.fixed_basis
         hidden = self.e1_w @ state_normalised
@@ -221,7 +216,7 @@ class NumpyLatentDecoder:
         encoded = self.e2_w @ hidden
         encoded += self.e2_b
         encoded /= max(float(np.sqrt(encoded @ encoded)), UNIT_EPS)
-        return restrict(self._head(encoded, conditioned.first_weight, conditioned.first_bias), conditioned.axis)  # type: ignore[arg-type]
+        return self._head(encoded, conditioned.first_weight, conditioned.first_bias)  # type: ignore[arg-type]
 
 
 def gram_schmidt(raw: np.ndarray) -> np.ndarray:
@@ -238,14 +233,12 @@ def gram_schmidt(raw: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Conditioned:
-    """Per-utterance terms of `NumpyLatentDecoder`: folded first layer, or the fixed basis (alpha = 0),
-    and the demonstrated latent axis the basis is restricted to (None: both axes)."""
+    """Per-utterance terms of `NumpyLatentDecoder`: folded first layer, or the fixed basis (alpha = 0)."""
 
     alpha: float
     first_weight: np.ndarray | None
     first_bias: np.ndarray | None
     fixed_basis: np.ndarray | None
-    axis: np.ndarray | None = None
 
 
 class _LanguageRuntime:
@@ -307,14 +300,10 @@ class LatentActionRuntime(_LanguageRuntime):
         assert isinstance(run.model, LatentActionModel)
         self.model: LatentActionModel = run.model
         self.decoder = NumpyLatentDecoder(run.model)
-        self.latent_axes = load_latent_axes(run.directory)
         self._conditioning: dict[tuple[str | None, float], tuple[Conditioned, np.ndarray | None]] = {}
 
     def conditioning(self, parse: ParseResult | None) -> tuple[Conditioned, np.ndarray | None]:
-        """(per-utterance decoder terms, raw-unit fixed basis or None), cached by (exemplar, alpha).
-
-        The exemplar's demonstrated latent axis (`models.latent_axes`) is part of the terms: a space
-        whose demonstrations use one latent direction keeps that one (`restrict`)."""
+        """(per-utterance decoder terms, raw-unit fixed basis or None), cached by (exemplar, alpha)."""
         if self.kind == "nolang":
             key: tuple[str | None, float] = (None, 1.0)
         else:
@@ -327,8 +316,7 @@ class LatentActionRuntime(_LanguageRuntime):
                 language, alpha = np.zeros(self.index.embeddings.shape[1], dtype=np.float32), 1.0
             else:
                 language, alpha = self.language_of(parse)
-            axis = self.latent_axes.get(parse.exemplar) if parse is not None and parse.exemplar is not None else None
-            conditioned = self.decoder.condition(language, alpha, axis)
+            conditioned = self.decoder.condition(language, alpha)
             fixed = conditioned.fixed_basis * self.action_scale if conditioned.fixed_basis is not None else None
             cached = (conditioned, fixed)
             self._conditioning[key] = cached

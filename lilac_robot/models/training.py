@@ -38,7 +38,6 @@ from lilac_robot.language.encoder import DEFAULT_ENCODER, shared_encoder
 from lilac_robot.language.exemplars import DISTRACTORS, ExemplarIndex, choose_threshold
 from lilac_robot.language.gates import GATE_NAMES, LearnedGate
 from lilac_robot.models.features import DEFAULT_STATE_FEATURES, PROPRIO_DIM, STATE_FEATURES, state_dim
-from lilac_robot.models.latent_axes import LatentAxes, fit_latent_axes, save_latent_axes
 from lilac_robot.models.networks import MODEL_KINDS, ImitationPolicy, LatentActionModel, ModelConfig, build_model
 from lilac_robot.models.normalization import Normalization
 from lilac_robot.models.quality import HeldOut, imitation_quality, latent_quality
@@ -260,21 +259,8 @@ class Trainer:
             }
             if status == "complete" or best_state is not None:
                 metrics["held_out"] = self.quality()
-                if isinstance(self.model, LatentActionModel) and self.samples.utterances:
-                    save_latent_axes(Path(run_dir), self.latent_axes())
             write_json_atomic(Path(run_dir) / METRICS_FILE, metrics)
         return metrics
-
-    def latent_axes(self) -> LatentAxes:
-        """Each utterance's demonstrated latent axis (`models.latent_axes`), from its training steps."""
-        assert isinstance(self.model, LatentActionModel)
-        episodes = self.samples.episode_of_step[self.train_steps]
-        steps_of_utterance = {}
-        for row, utterance in enumerate(self.samples.utterances):
-            hosts = [e for e, rows in enumerate(self.samples.episodes_utterances) if row in rows]
-            steps_of_utterance[utterance] = np.flatnonzero(np.isin(episodes, hosts))
-        count = len(self.samples.utterances)
-        return fit_latent_axes(self.model, self.train.states, self.train.actions, self.language[:count], self.alphas[:count], steps_of_utterance)
 
     def quality(self) -> dict[str, float]:
         """Held-out quality of the current (best) weights."""

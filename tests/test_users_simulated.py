@@ -45,7 +45,6 @@ def space(*rows, label="instruction: x"):
 
 
 X_AND_Z = space([0.1, 0, 0, 0, 0, 0], [0, 0, 0.1, 0, 0, 0])
-Y_AND_Z = space([0, 0.1, 0, 0, 0, 0], [0, 0, 0.1, 0, 0, 0], label="correction: left")
 
 
 def make_user(method, plan, profile=UserProfile("test"), seed=0, ambiguous=False):
@@ -72,12 +71,13 @@ def test_lilac_user_instructs_corrects_the_missing_direction_and_ends_the_correc
     assert len(corrections) == 1 and corrections[0] in VOCABULARY.phrasings["left"]
     assert said.index(corrections[0]) == 7  # stuck for 0.8 s = 8 steps (steps 16..23)
     assert user.correction_active and user.corrections == 1 and user.restatements == 0
-    # in the correction's space it can go left: z follows, and no further words
-    step_input = user.poll(observation(27), Y_AND_Z)
+    # the display shows the correction in force and its space can go left: z follows, no further words
+    shown = space([0, 0.1, 0, 0, 0, 0], [0, 0, 0.1, 0, 0, 0], label=f"correction: {corrections[0]}")
+    step_input = user.poll(observation(27), shown)
     np.testing.assert_allclose(step_input.z, [0.8, 0.0], atol=1e-9)
     assert step_input.utterance is None and not step_input.end_correction
     plan.twist = 0.08 * correction_twist_base("up")  # "left" is no longer needed
-    ends = [user.poll(observation(28 + k), Y_AND_Z).end_correction for k in range(4)]
+    ends = [user.poll(observation(28 + k), shown).end_correction for k in range(4)]
     assert ends == [False, False, True, False]  # misaligned for 0.3 s, then the button
     assert not user.correction_active
     assert any("ended the correction (left: no longer needed)" in text for _, text in user.events)
@@ -187,3 +187,33 @@ def test_user_gives_up_a_stalled_trial_but_not_a_moving_one():
     assert any(text.startswith("gave up") for _, text in stalled.events)
     moving = make_user("nolang", FixedPlan(0.08 * correction_twist_base("forward")))
     assert not any(moving.poll(observation(step), X_AND_Z).stop for step in range(120)) and not moving.gave_up
+
+
+def _user_correcting_left():
+    """A LILAC user whose instruction worked (judged) and who has just said "left"; returns (user, text, step)."""
+    plan = FixedPlan(0.08 * correction_twist_base("forward"))
+    user = make_user("lilac", plan)
+    user.poll(observation(0), None)
+    for step in range(1, 1 + JUDGE_STEPS):
+        user.poll(observation(step), X_AND_Z)
+    plan.twist = 0.08 * correction_twist_base("left")
+    for step in range(16, 24):
+        said = user.poll(observation(step), X_AND_Z).utterance
+    assert said in VOCABULARY.phrasings["left"] and user.correction_active
+    return user, said, 24
+
+
+def test_a_correction_the_display_never_shows_is_rephrased_once_then_dropped():
+    user, said, step = _user_correcting_left()
+    utterances = [user.poll(observation(step + k), X_AND_Z).utterance for k in range(12)]  # still the instruction's space
+    assert [k for k, text in enumerate(utterances) if text is not None] == [4]  # 0.5 s after saying it
+    assert utterances[4] in VOCABULARY.phrasings["left"] and utterances[4] != said
+    assert not user.correction_active and user.corrections == 1
+    assert any("dropped the correction (left: not understood)" in text for _, text in user.events)
+
+
+def test_a_correction_the_display_shows_is_not_rephrased():
+    user, said, step = _user_correcting_left()
+    shown = space([0, 0.1, 0, 0, 0, 0], [0, 0, 0.1, 0, 0, 0], label=f"correction: {said}")
+    assert all(user.poll(observation(step + k), shown).utterance is None for k in range(20))
+    assert user.correction_active

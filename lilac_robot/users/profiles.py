@@ -39,6 +39,8 @@ class DecisionRules:
         end_time_s: ... for this long.
         max_correction_s: a correction in force this long is ended regardless.
         rephrase_time_s: with no control space this long after speaking, say the instruction again.
+        unheard_time_s: a correction the display has not shown in force this long after it was
+            said was not understood (longer than any reaction delay, shorter than `stuck_time_s`).
         judge_time_s: after an instruction takes effect the user watches its motion this long
             before correcting anything; if the mean progress it offered stayed below
             `stuck_progress`, the instruction was misunderstood and the user says the task again,
@@ -60,6 +62,7 @@ class DecisionRules:
     end_time_s: float = 0.3
     max_correction_s: float = 5.0
     rephrase_time_s: float = 1.0
+    unheard_time_s: float = 0.5
     judge_time_s: float = 1.5
     max_restatements: int = 1
     give_up_time_s: float = 10.0

@@ -24,6 +24,8 @@ the controller's current control space (what a person sees on the robot and the 
    phrased from the vocabulary. It ends the correction (end-correction button, or repeating the
    instruction where the method has no button) when w stays misaligned with the correction's
    direction for `end_time_s`, when stuck inside the correction, or after `max_correction_s`.
+   A correction the display does not show in force within `unheard_time_s` was not understood:
+   it is said once more in another phrasing, then dropped.
 6. *Switches modes* (end-effector control): stays at least `mode_dwell_s` in a mode; then, if a
    mode it has seen offers progress better by `mode_switch_margin`, presses "cycle" until it is
    there; if the current mode is stuck and not every mode has been seen, cycles to explore.
@@ -175,6 +177,10 @@ class SimulatedUser:
         self._judging_s: float | None = None
         self._judged_progress: list[float] = []
         self._correction_intent: str | None = None
+        self._spoken_intent = ""
+        self._correction_text = ""
+        self._correction_shown = self._correction_rephrased = False
+        self._unshown_s = 0.0
         self._correction_direction = np.zeros(6)
         self._in_correction_s = 0.0
         self._misaligned_s = 0.0
@@ -257,8 +263,10 @@ class SimulatedUser:
         # Corrections.
         if self.traits.correction_end is not None and utterance is None and self._instruction is not None and self._judging_s is None:
             if self.correction_active:
-                end, utterance = self._maybe_end_correction(t, want_twist)
-                end_correction = end and self.traits.correction_end == "button"
+                utterance = self._unheard_correction(t, space)
+                if utterance is None and self.correction_active:
+                    end, utterance = self._maybe_end_correction(t, want_twist)
+                    end_correction = end and self.traits.correction_end == "button"
             elif _reached(self._stuck_s, self.rules.stuck_time_s):
                 utterance = self._start_correction(t, want_twist - achieved)
 
@@ -323,12 +331,38 @@ class SimulatedUser:
         text = self._phrase(spoken_intent)
         self.corrections += 1
         self.correction_active = True
-        self._correction_intent = intent
+        self._correction_intent, self._spoken_intent, self._correction_text = intent, spoken_intent, text
+        self._correction_shown, self._correction_rephrased, self._unshown_s = False, False, 0.0
         self._correction_direction = candidates[intent]
         self._in_correction_s = self._misaligned_s = 0.0
         self._stuck_s = 0.0
         self._say(t, text, f"said a correction ({intent})" if spoken_intent == intent else f"misspoke a correction (meant {intent})")
         return text
+
+    def _unheard_correction(self, t: float, space: ControlSpace | None) -> str | None:
+        """The correction said again in another phrasing when the display has not shown it in force
+        within `unheard_time_s` (it was not understood); not shown a second time, it is dropped."""
+        if self._correction_shown or space is None:  # no display to look at (imitation)
+            return None
+        if space.label.endswith(self._correction_text):
+            self._correction_shown = True
+            return None
+        self._unshown_s += self.dt
+        if not _reached(self._unshown_s, self.rules.unheard_time_s):
+            return None
+        if self._correction_rephrased:
+            self.correction_active = False
+            self._stuck_s = 0.0
+            self._note(t, f"dropped the correction ({self._correction_intent}: not understood)")
+            return None
+        options = [text for text in self.vocabulary.phrasings[self._spoken_intent] if text != self._correction_text]
+        if not options:
+            options = list(self.vocabulary.phrasings[self._spoken_intent])
+        self._correction_text = options[int(self.rng.integers(len(options)))]
+        self._correction_rephrased, self._unshown_s = True, 0.0
+        self._stuck_s = self._in_correction_s = self._misaligned_s = 0.0  # a fresh attempt
+        self._say(t, self._correction_text, f"rephrased the correction ({self._correction_intent})")
+        return self._correction_text
 
     def _maybe_end_correction(self, t: float, want_twist: np.ndarray) -> tuple[bool, str | None]:
         """(end now?, utterance to say when the method ends corrections by repeating the instruction)."""

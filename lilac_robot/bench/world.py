@@ -1,10 +1,13 @@
 """`lilac bench world`: simulated seconds per wall second for the scripted expert at 10 Hz.
 
 One process, one `SimRobot` at 10 Hz control (500 Hz physics); the expert runs every task on a
-few seeds (3, or 1 with --quick); a first warm-up episode, which also compiles the model and
-settles the marbles, is excluded. Reported per task and in total:
+few seeds (3, or 1 with --quick), and the whole set is repeated (3 times, once with --quick); a
+first warm-up episode, which also compiles the model and settles the marbles, is excluded.
+Reported per task (all repeats together) and in total:
 
-    real_time_factor      = simulated s / wall s          (the target: >= 50)
+    real_time_factor      = the median over the repeats of simulated s / wall s   (the target: >= 50;
+                            every repeat's figure is in `repeat_real_time_factors`: on this shared
+                            machine one code's figure moves by up to 1.4x between runs)
     cpu_real_time_factor  = simulated s / this process's CPU s
     physics_cpu_share     = CPU s inside `World.step` (MuJoCo substeps and the grasp assist)
                             / all CPU s; the rest is the expert, the IK, the task checks and
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import time
 
 from lilac_robot.intents import TASK_IDS
@@ -55,6 +59,7 @@ def run(args: argparse.Namespace) -> dict:
     from lilac_robot.world.scene import World
 
     seeds = range(1) if args.quick else range(3)
+    repeats = 1 if args.quick else 3
     load_before = _load_averages()
     world = World(0)
     physics_cpu_s = [0.0]
@@ -68,36 +73,48 @@ def run(args: argparse.Namespace) -> dict:
     world.step = timed_world_step  # type: ignore[method-assign]  # bench-only instrumentation
     rollout(SimRobot(world, control_rate_hz=CONTROL_RATE_HZ, task=TASK_IDS[0]), TASK_IDS[0], WARMUP_SEED)
     totals = {"sim": 0.0, "wall": 0.0, "cpu": 0.0, "physics": 0.0}
-    per_task: dict[str, dict[str, float]] = {}
+    by_task = {task: {"sim": 0.0, "wall": 0.0, "cpu": 0.0, "physics": 0.0} for task in TASK_IDS}
+    repeat_factors: list[float] = []
     successes = episodes = 0
-    for task in TASK_IDS:
-        robot = SimRobot(world, control_rate_hz=CONTROL_RATE_HZ, task=task)
-        sim_s = 0.0
-        physics_cpu_s[0] = 0.0
-        wall0, cpu0 = time.perf_counter(), time.process_time()
-        for seed in seeds:
-            result = rollout(robot, task, seed)
-            sim_s += result.sim_time_s
-            successes += result.success
-            episodes += 1
-        wall_s, cpu_s = time.perf_counter() - wall0, time.process_time() - cpu0
-        per_task[task] = {
-            "real_time_factor": round(sim_s / wall_s, 1),
-            "cpu_real_time_factor": round(sim_s / cpu_s, 1),
-            "physics_cpu_share": round(physics_cpu_s[0] / cpu_s, 2),
-            "simulated_s": round(sim_s, 1),
+    for _ in range(repeats):
+        repeat_sim_s = repeat_wall_s = 0.0
+        for task in TASK_IDS:
+            robot = SimRobot(world, control_rate_hz=CONTROL_RATE_HZ, task=task)
+            sim_s = 0.0
+            physics_cpu_s[0] = 0.0
+            wall0, cpu0 = time.perf_counter(), time.process_time()
+            for seed in seeds:
+                result = rollout(robot, task, seed)
+                sim_s += result.sim_time_s
+                successes += result.success
+                episodes += 1
+            wall_s, cpu_s = time.perf_counter() - wall0, time.process_time() - cpu0
+            for key, value in (("sim", sim_s), ("wall", wall_s), ("cpu", cpu_s), ("physics", physics_cpu_s[0])):
+                by_task[task][key] += value
+                totals[key] += value
+            repeat_sim_s += sim_s
+            repeat_wall_s += wall_s
+        repeat_factors.append(round(repeat_sim_s / repeat_wall_s, 1))
+    per_task = {
+        task: {
+            "real_time_factor": round(t["sim"] / t["wall"], 1),
+            "cpu_real_time_factor": round(t["sim"] / t["cpu"], 1),
+            "physics_cpu_share": round(t["physics"] / t["cpu"], 2),
+            "simulated_s": round(t["sim"] / repeats, 1),
         }
-        for key, value in (("sim", sim_s), ("wall", wall_s), ("cpu", cpu_s), ("physics", physics_cpu_s[0])):
-            totals[key] += value
+        for task, t in by_task.items()
+    }
     return {
         "world_build_ms": _world_build_ms(World),
-        "real_time_factor": round(totals["sim"] / totals["wall"], 1),
+        "real_time_factor": float(statistics.median(repeat_factors)),
+        "repeat_real_time_factors": repeat_factors,
         "cpu_real_time_factor": round(totals["sim"] / totals["cpu"], 1),
         "physics_cpu_share": round(totals["physics"] / totals["cpu"], 2),
         "target_real_time_factor": TARGET_REAL_TIME_FACTOR,
         "per_task": per_task,
-        "simulated_s": round(totals["sim"], 1),
+        "simulated_s": round(totals["sim"] / repeats, 1),
         "episodes": episodes,
+        "repeats": repeats,
         "expert_success_rate": successes / episodes,
         "control_rate_hz": CONTROL_RATE_HZ,
         "physics_dt_s": world.model.opt.timestep,

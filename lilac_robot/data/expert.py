@@ -42,7 +42,11 @@ target's centre (marbles leave with a velocity along d) and its bottom `POUR_BOT
 above the target's rim; it is then tilted about the pour edge (the edge held in place by
 v = K_LIN (e* - e) + w x (p - e)) while the edge sinks to `POUR_EDGE_ABOVE_RIM_M` above the rim
 (`_edge_height_above_rim`), slowly past `POUR_SLOW_FROM_RAD` where the marbles slide out, to
-`POUR_ANGLE_RAD`; held there for `POUR_DWELL_S`, and tilted back upright. The marbles do not
+`POUR_ANGLE_RAD`; held there for `POUR_DWELL_S`, and tilted back upright. If the edge drifts
+`POUR_EDGE_LOST_M` off while tilted (a person steering cannot always hold it), the tilt is held
+and the edge brought back to within `POUR_EDGE_RECENTRED_M` while nothing pours yet (tilt under
+`POUR_SLOW_FROM_RAD`), and the cup levelled first once it would pour off target: levelling at any
+tilt had users tilt and level the cup in a loop until the time ran out. The marbles do not
 collide with the robot (see `world/objects.py`), so the fingers around the mouth never block them.
 """
 
@@ -90,7 +94,8 @@ POUR_EDGE_BEFORE_CENTRE_M: Final[float] = 0.03  # pour edge short of the target'
 POUR_EDGE_ABOVE_RIM_M: Final[float] = 0.05  # tilted past ~70 degrees: the hand hangs this low below the edge
 POUR_WRIST_ALONG_M: Final[float] = 0.20  # tilted to the pour angle, the wrist (link 7) is this far along d from the target ...
 POUR_WRIST_BELOW_EDGE_M: Final[float] = 0.10  # ... and reaches this far below the pour edge
-POUR_EDGE_LOST_M: Final[float] = 0.04  # tilted with the pour edge this far off: level the cup first
+POUR_EDGE_LOST_M: Final[float] = 0.04  # tilted with the pour edge this far off: bring it back (or level the cup) ...
+POUR_EDGE_RECENTRED_M: Final[float] = 0.015  # ... until it is this close again
 HAND_DOWN: Final[np.ndarray] = np.array([0.0, 1.0, 0.0, 0.0])  # Rx(pi)
 
 
@@ -419,7 +424,10 @@ class ScriptedExpert:
         if self._poured:
             return self._tilt_about_edge(obs, frame, 0.0, "untilt")
         edge_error = float(np.linalg.norm(frame.edge_target - frame.edge))
-        if tilted and edge_error > POUR_EDGE_LOST_M:  # tilted away from the pour pose: level the cup first
+        recentring = self.phase == "recentre" and edge_error > POUR_EDGE_RECENTRED_M
+        if tilted and (edge_error > POUR_EDGE_LOST_M or recentring):
+            if abs(frame.tilt) < POUR_SLOW_FROM_RAD:  # nothing spills yet: hold the tilt, bring the edge back
+                return self._tilt_about_edge(obs, frame, frame.tilt, "recentre")
             return self._go(obs, "untilt", obs.ee_position_base, self._upright_hand(obs, frame), GRIPPER_CLOSED, w_max=W_POUR)
         if not tilted and self.phase not in ("tilt", "pour"):
             cup_target = frame.edge_target - objects.CUP.outer_radius * frame.direction

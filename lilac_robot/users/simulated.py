@@ -29,7 +29,6 @@ the controller's current control space (what a person sees on the robot and the 
 6. *Switches modes* (end-effector control): stays at least `mode_dwell_s` in a mode; then, if a
    mode it has seen offers progress better by `mode_switch_margin`, presses "cycle" until it is
    there; if the current mode is stuck and not every mode has been seen, cycles to explore.
-
 7. *Gives up* (presses stop) when over the last `give_up_time_s` the control space offered too
    little progress on nearly every step (`give_up_stuck_fraction`): no correction, mode or
    restatement got it moving, as a study participant stops a stalled trial.
@@ -308,12 +307,12 @@ class SimulatedUser:
         return self._instruction
 
     def _gives_up(self, t: float) -> bool:
+        """True from the step at which the last `give_up_time_s` were (nearly) all stuck."""
         window = self._recent_stuck
-        if self.gave_up or len(window) < window.maxlen or sum(window) < self.rules.give_up_stuck_fraction * len(window):
-            return self.gave_up
-        self.gave_up = True
-        self._note(t, f"gave up (no progress for {self.rules.give_up_time_s:g} s)")
-        return True
+        if not self.gave_up and len(window) == window.maxlen and sum(window) >= self.rules.give_up_stuck_fraction * len(window):
+            self.gave_up = True
+            self._note(t, f"gave up (no progress for {self.rules.give_up_time_s:g} s)")
+        return self.gave_up
 
     def _start_correction(self, t: float, residual_twist: np.ndarray) -> str | None:
         """Say the correction naming the missing direction, or None if none expresses it."""

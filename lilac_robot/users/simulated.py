@@ -41,6 +41,7 @@ Randomness comes from one `numpy.random.Generator` seeded per episode, so episod
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -204,10 +205,19 @@ class SimulatedUser:
         options = self.vocabulary.phrasings[intent]
         return options[int(self.rng.integers(len(options)))]
 
-    def _instruction_text(self) -> str:
-        pool = self.vocabulary.ambiguous[self.task] if self.ambiguous and self._instruction is None else self.vocabulary.phrasings[self.task]
-        choices = [text for text in pool if text != self._instruction] or list(pool)
+    def _another_phrasing(self, pool: Sequence[str], last: str | None) -> str:
+        """A random phrasing from `pool`, other than `last` when the pool has another."""
+        choices = [text for text in pool if text != last] or list(pool)
         return choices[int(self.rng.integers(len(choices)))]
+
+    def _speak_instruction(self, t: float, description: str) -> str:
+        """Say the task (the ambiguous pool only for the very first utterance) and start judging it."""
+        pool = self.vocabulary.ambiguous[self.task] if self.ambiguous and self._instruction is None else self.vocabulary.phrasings[self.task]
+        self._instruction = self._another_phrasing(pool, self._instruction)
+        self._since_spoken_s = 0.0
+        self._start_judging()
+        self._say(t, self._instruction, description)
+        return self._instruction
 
     # -- one step --------------------------------------------------------------------------------
     def poll(self, observation: Observation, control_space: ControlSpace | None) -> UserInput:
@@ -229,11 +239,7 @@ class SimulatedUser:
             self._since_spoken_s += self.dt
             not_understood = self.traits.joystick and space is None and _reached(self._since_spoken_s, self.rules.rephrase_time_s)
             if self._instruction is None or not_understood:
-                first = self._instruction is None
-                self._instruction = utterance = self._instruction_text()
-                self._since_spoken_s = 0.0
-                self._start_judging()
-                self._say(t, utterance, "gave the instruction" if first else "rephrased the instruction")
+                utterance = self._speak_instruction(t, "gave the instruction" if self._instruction is None else "rephrased the instruction")
 
         # Steering: the best z through the space in force, and what it achieves.
         if self.traits.joystick and space is not None:
@@ -299,12 +305,8 @@ class SimulatedUser:
         if not misunderstood or self.restatements >= self.rules.max_restatements:
             return None
         self.restatements += 1
-        self._instruction = self._instruction_text()
-        self._since_spoken_s = 0.0
         self._stuck_s = 0.0
-        self._start_judging()
-        self._say(t, self._instruction, "restated the instruction (misunderstood)")
-        return self._instruction
+        return self._speak_instruction(t, "restated the instruction (misunderstood)")
 
     def _gives_up(self, t: float) -> bool:
         """True from the step at which the last `give_up_time_s` were (nearly) all stuck."""
@@ -354,10 +356,7 @@ class SimulatedUser:
             self._stuck_s = 0.0
             self._note(t, f"dropped the correction ({self._correction_intent}: not understood)")
             return None
-        options = [text for text in self.vocabulary.phrasings[self._spoken_intent] if text != self._correction_text]
-        if not options:
-            options = list(self.vocabulary.phrasings[self._spoken_intent])
-        self._correction_text = options[int(self.rng.integers(len(options)))]
+        self._correction_text = self._another_phrasing(self.vocabulary.phrasings[self._spoken_intent], self._correction_text)
         self._correction_rephrased, self._unshown_s = True, 0.0
         self._stuck_s = self._in_correction_s = self._misaligned_s = 0.0  # a fresh attempt
         self._say(t, self._correction_text, f"rephrased the correction ({self._correction_intent})")

@@ -72,7 +72,6 @@ def run(args: argparse.Namespace) -> dict:
 
     world.step = timed_world_step  # type: ignore[method-assign]  # bench-only instrumentation
     rollout(SimRobot(world, control_rate_hz=CONTROL_RATE_HZ, task=TASK_IDS[0]), TASK_IDS[0], WARMUP_SEED)
-    totals = {"sim": 0.0, "wall": 0.0, "cpu": 0.0, "physics": 0.0}
     by_task = {task: {"sim": 0.0, "wall": 0.0, "cpu": 0.0, "physics": 0.0} for task in TASK_IDS}
     repeat_factors: list[float] = []
     successes = episodes = 0
@@ -91,10 +90,10 @@ def run(args: argparse.Namespace) -> dict:
             wall_s, cpu_s = time.perf_counter() - wall0, time.process_time() - cpu0
             for key, value in (("sim", sim_s), ("wall", wall_s), ("cpu", cpu_s), ("physics", physics_cpu_s[0])):
                 by_task[task][key] += value
-                totals[key] += value
             repeat_sim_s += sim_s
             repeat_wall_s += wall_s
         repeat_factors.append(round(repeat_sim_s / repeat_wall_s, 1))
+    totals = {key: sum(t[key] for t in by_task.values()) for key in ("sim", "wall", "cpu", "physics")}
     per_task = {
         task: {
             "real_time_factor": round(t["sim"] / t["wall"], 1),

@@ -118,7 +118,8 @@ CARRY_BOTTOM_Z_M: Final[float] = 0.20  # carried objects' bottoms clear the bowl
 LIFT_START_BELOW_M: Final[float] = 0.04  # start lifting when this far below carry height ...
 LIFT_END_BELOW_M: Final[float] = 0.01  # ... and keep lifting until this close to it
 RELEASE_HEIGHT_M: Final[float] = 0.005  # a carried object is released within this of its target height
-POUR_PLACE_TOLERANCE_M: Final[float] = 0.01  # the upright cup's place before the pour
+POUR_PLACE_TOLERANCE_M: Final[float] = 0.01  # the upright cup's place before the pour, sideways ...
+POUR_START_HEIGHT_M: Final[float] = 0.015  # ... and in height: the tilt itself then holds the pour edge at its target
 OPEN_WIDTH_M: Final[float] = 0.075
 CLOSING_DRIFT_M: Final[float] = 0.015  # once closing, keep on within these
 CLOSING_YAW_DRIFT_RAD: Final[float] = 0.15
@@ -252,9 +253,10 @@ class ScriptedExpert:
             return carrying
         return self._hold(obs, "release", GRIPPER_OPEN)
 
-    def _carry(self, obs: Observation, target: np.ndarray, hand_quat: np.ndarray, tolerance: float, apex: float) -> Command | None:
+    def _carry(self, obs: Observation, target: np.ndarray, hand_quat: np.ndarray, tolerance: float, apex: float,
+               height_tolerance: float = RELEASE_HEIGHT_M) -> Command | None:
         """Holding: lift the object clear, carry it over the target and lower it onto `target` along a
-        funnel; None once its origin is within `tolerance` sideways and `RELEASE_HEIGHT_M` of `target`.
+        funnel; None once its origin is within `tolerance` sideways and `height_tolerance` of `target`.
 
         The object is steered towards (target_xy, target_z + h), h = `_funnel_height` of its
         horizontal error e: the full carry height while far off, `apex` (clear of the target's rim or
@@ -267,7 +269,7 @@ class ScriptedExpert:
         position = np.asarray(obs.object_positions_base[self.carried])
         carry_z = max(CARRY_BOTTOM_Z_M, target[2])
         error = float(np.hypot(*(target[:2] - position[:2])))
-        if error <= tolerance and abs(position[2] - target[2]) <= RELEASE_HEIGHT_M:
+        if error <= tolerance and abs(position[2] - target[2]) <= height_tolerance:
             return None
         cap = carry_z - target[2]
         height = _funnel_height(error / tolerance, error - tolerance, apex, cap)
@@ -296,7 +298,8 @@ class ScriptedExpert:
         if not tilted and self.phase not in ("tilt", "pour"):
             cup_target = frame.edge_target - objects.CUP.outer_radius * frame.direction
             cup_target[2] -= objects.CUP.height
-            carrying = self._carry(obs, cup_target, self._upright_hand(obs, frame), POUR_PLACE_TOLERANCE_M, PLACE_CLEARANCE_M)
+            carrying = self._carry(obs, cup_target, self._upright_hand(obs, frame), POUR_PLACE_TOLERANCE_M, PLACE_CLEARANCE_M,
+                                   POUR_START_HEIGHT_M)
             if carrying is not None:
                 return carrying
         if frame.tilt < POUR_ANGLE_RAD - math.radians(3.0) and self._pour_steps == 0:

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from lilac_robot.models.networks import ImitationPolicy, LatentActionModel, ModelConfig, build_model, orthonormalize
-from lilac_robot.models.runtime import NumpyLatentDecoder, gram_schmidt
+from lilac_robot.models.runtime import NumpyLatentDecoder, orthonormal_rows
 
 STATE_DIM, LANGUAGE_DIM, BATCH = 38, 384, 64
 
@@ -48,10 +48,11 @@ def test_orthonormalize_handles_nearly_parallel_rows() -> None:
     assert torch.allclose(cosine, torch.ones(100), atol=1e-6)
 
 
-def test_numpy_gram_schmidt_agrees_with_torch() -> None:
-    raw = np.random.default_rng(3).normal(size=(2, 6)).astype(np.float32)
+@pytest.mark.parametrize("rows", [2, 3])
+def test_numpy_gram_schmidt_agrees_with_torch(rows: int) -> None:
+    raw = np.random.default_rng(3).normal(size=(rows, 6)).astype(np.float32)
     expected = orthonormalize(torch.as_tensor(raw)[None])[0].numpy()
-    np.testing.assert_allclose(gram_schmidt(raw), expected, atol=1e-6)
+    np.testing.assert_allclose(orthonormal_rows(raw), expected, atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", ["lilac", "lila", "nolang"])
@@ -67,7 +68,7 @@ def test_encoder_latent_is_bounded() -> None:
     model = _model("lilac", 6)
     state, language, alpha, action = _inputs(3, 6)
     with torch.no_grad():
-        _, z, _ = model(state, language, alpha, action * 1e3)
+        z = model.latent(model.fused(state, language, alpha), action * 1e3)
     assert torch.all(z.abs() <= 1.0)
 
 
@@ -99,15 +100,32 @@ def test_gradients_reach_every_parameter(kind: str) -> None:
     model = build_model(ModelConfig(kind, STATE_DIM, 7, LANGUAGE_DIM, hidden_dim=32))
     state, language, alpha, action = _inputs(6, 7)
     if isinstance(model, ImitationPolicy):
-        predicted, gripper = model(state, language, alpha)
-        loss = (predicted - action).pow(2).mean() + gripper.sigmoid().mean()
+        _, _, loss = model(state, language, alpha, action, (action[:, 0] > 0).float())
     else:
-        reconstruction, _, _ = model(state, language, alpha, action)
-        loss = (reconstruction - action).pow(2).mean()
+        _, loss = model(state, language, alpha, action)
     loss.backward()
     for name, parameter in model.named_parameters():
         assert parameter.grad is not None, name
         assert torch.any(parameter.grad != 0), name
+
+
+def test_the_models_return_their_own_loss() -> None:
+    """forward(s, l, alpha, targets) -> (predictions, loss): the loss is the module docstring's."""
+    state, language, alpha, action = _inputs(9, 7)
+    latent = _model("lilac", 7)
+    with torch.no_grad():
+        reconstruction, loss = latent(state, language, alpha, action)
+    assert torch.equal(loss, torch.mean((reconstruction - action) ** 2))
+    torch.manual_seed(1)
+    policy = ImitationPolicy(ModelConfig("imitation", STATE_DIM, 7, LANGUAGE_DIM, hidden_dim=32))
+    closed = (action[:, 0] > 0).float()
+    with torch.no_grad():
+        predicted, logit, loss = policy(state, language, alpha, action, closed)
+        assert policy(state, language, alpha)[2] is None  # run time: no targets, no loss
+    expected = torch.mean((predicted - action) ** 2) + torch.nn.functional.binary_cross_entropy_with_logits(logit, closed)
+    assert torch.equal(loss, expected)
+    with pytest.raises(ValueError, match="both targets"):
+        policy(state, language, alpha, action)
 
 
 @pytest.mark.parametrize("kind", ["lilac", "lila", "nolang"])

@@ -1,4 +1,4 @@
-"""The PyTorch models: LILAC, LILA, no-language latent actions, and language-conditioned imitation.
+"""The PyTorch models and their losses: LILAC, LILA, no-language latent actions, and language-conditioned imitation.
 
 Notation: s the normalised state (D), l the unit sentence embedding of the retrieved exemplar (L),
 alpha in {0, 0.5, 1} the gate value, a the normalised action (d), n = 2 the latent dimension,
@@ -15,21 +15,27 @@ Latent-action models (`LatentActionModel`, kind "lilac" | "lila" | "nolang"):
     B  = orthonormalize(V)                        Gram-Schmidt, rows of B orthonormal
     z  = tanh(Encoder([h', a]))  in [-1, 1]^n     MLP H + d -> H -> n   (training only)
     a_hat = B^T z = sum_i z_i B_i                 z = 0 gives exactly a_hat = 0
+    loss  = mean_batch,j (a_hat_j - a_j)^2        the squared reconstruction error
   "lilac" uses the gate; "lila" fixes alpha = 1 (Karamcheti et al. 2021a); "nolang" fixes alpha =
   1 and has no FiLM (gamma = 1, beta = 0): the language-free latent actions of Losey et al.
 
 Imitation (`ImitationPolicy`): the same fused context, then
-    a_hat = ActionHead(h')  (d),  g = GripperHead(h')  (logit of "closed").
+    a_hat = ActionHead(h')  (d),  g = GripperHead(h')  (logit of "closed"),
+    loss  = mean_batch,j (a_hat_j - a_j)^2 + BCE(g, closed)    closed in {0, 1} the commanded gripper.
 
-The loss is the squared error on normalised actions (plus binary cross-entropy of the gripper for
-imitation); see `lilac_robot.models.training`.
+`forward(s, l, alpha, ...targets)` returns the predictions and the loss, as one module so the
+model and its loss read together; the training loop (`models.training`) only batches, perturbs
+(DART) and steps the optimiser. The latent models always take the action (their encoder reads it),
+so they always return a loss; imitation returns loss None without targets (run time).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Final
+from typing import Any, Final, TypeVar
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -61,19 +67,29 @@ def unit(x: torch.Tensor) -> torch.Tensor:
     return x / torch.linalg.vector_norm(x, dim=-1, keepdim=True).clamp_min(UNIT_EPS)
 
 
-def orthonormalize(vectors: torch.Tensor) -> torch.Tensor:
-    """Gram-Schmidt on the rows of (..., n, d): row i minus its projections on rows < i, made unit.
+Rows = TypeVar("Rows", torch.Tensor, np.ndarray)
+
+
+def gram_schmidt(rows: Sequence[Rows], inner: Callable[[Rows, Rows], Rows], unit_of: Callable[[Rows], Rows]) -> list[Rows]:
+    """Gram-Schmidt on `rows` in any arithmetic: row i minus its projections inner(v, b) b on the
+    rows b < i, made unit by `unit_of`. The torch module (`orthonormalize`) and the numpy fast path
+    (`models.runtime`) are both this one algorithm.
 
     Each row is orthogonalised twice ("twice is enough", Giraud et al. 2005), which keeps the
     result orthonormal to float32 precision even when the raw rows are nearly parallel.
     """
-    rows: list[torch.Tensor] = []
-    for i in range(vectors.shape[-2]):
-        v = vectors[..., i, :]
+    done: list[Rows] = []
+    for v in rows:
         for _ in range(2):
-            for b in rows:
-                v = v - (v * b).sum(dim=-1, keepdim=True) * b
-        rows.append(unit(v))
+            for b in done:
+                v = v - inner(v, b) * b
+        done.append(unit_of(v))
+    return done
+
+
+def orthonormalize(vectors: torch.Tensor) -> torch.Tensor:
+    """`gram_schmidt` on the rows of (..., n, d), batched over the leading axes."""
+    rows = gram_schmidt(vectors.unbind(dim=-2), lambda v, b: (v * b).sum(dim=-1, keepdim=True), unit)
     return torch.stack(rows, dim=-2)
 
 
@@ -150,12 +166,16 @@ class LatentActionModel(nn.Module):
         """a_hat = B^T z: (B, n, d), (B, n) -> (B, d)."""
         return torch.einsum("bnd,bn->bd", bases, z)
 
-    def forward(self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(a_hat (B, d), z (B, n), B (B, n, d)) for a batch of normalised states and actions."""
+    def latent(self, fused: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """z = tanh(Encoder([h', a])) (B, n), in [-1, 1]."""
+        return torch.tanh(self.encoder_head(torch.cat([fused, action], dim=-1)))
+
+    def forward(self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(a_hat (B, d), loss) for a batch of normalised states and actions: a_hat = B^T z with
+        z = `latent`, loss = mean (a_hat - a)^2 (module docstring)."""
         fused = self.fused(state, language, alpha)
-        bases = self.bases_from_fused(fused)
-        z = torch.tanh(self.encoder_head(torch.cat([fused, action], dim=-1)))
-        return self.decode(bases, z), z, bases
+        reconstruction = self.decode(self.bases_from_fused(fused), self.latent(fused, action))
+        return reconstruction, torch.mean((reconstruction - action) ** 2)
 
 
 class ImitationPolicy(nn.Module):
@@ -171,10 +191,18 @@ class ImitationPolicy(nn.Module):
         self.action_head = mlp((hidden, hidden, config.action_dim))
         self.gripper_head = nn.Linear(hidden, 1)
 
-    def forward(self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(a_hat (B, d) normalised, gripper logit (B,))."""
+    def forward(self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor, action: torch.Tensor | None = None,
+                gripper: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """(a_hat (B, d) normalised, gripper logit (B,), loss): loss = mean (a_hat - a)^2 +
+        BCE(logit, gripper) with the targets `action` (B, d) and `gripper` (B,) 0/1, None without them."""
         fused = self.context(state, language, alpha)
-        return self.action_head(fused), self.gripper_head(fused).squeeze(-1)
+        predicted, gripper_logit = self.action_head(fused), self.gripper_head(fused).squeeze(-1)
+        if action is None or gripper is None:
+            if action is not None or gripper is not None:
+                raise ValueError("the imitation loss needs both targets, the action and the gripper; pass both or neither")
+            return predicted, gripper_logit, None
+        loss = torch.mean((predicted - action) ** 2) + torch.nn.functional.binary_cross_entropy_with_logits(gripper_logit, gripper)
+        return predicted, gripper_logit, loss
 
 
 def build_model(config: ModelConfig) -> LatentActionModel | ImitationPolicy:

@@ -66,7 +66,8 @@ class HeldOut:
 def latent_quality(model: LatentActionModel, held_out: HeldOut, seed: int = 0) -> dict[str, float]:
     """The four figures of the module docstring for a latent-action model."""
     with torch.no_grad():
-        reconstruction, _, bases = model(held_out.states, held_out.language, held_out.alpha, held_out.actions)
+        reconstruction, _ = model(held_out.states, held_out.language, held_out.alpha, held_out.actions)
+        bases = model.bases(held_out.states, held_out.language, held_out.alpha)
     bases_np = bases.numpy().astype(np.float64)
     actions = held_out.actions.numpy().astype(np.float64)
     error = reconstruction.numpy().astype(np.float64) - actions
@@ -117,7 +118,7 @@ def _scaling(bases: np.ndarray, directions: np.ndarray, action_scale: np.ndarray
 def imitation_quality(model: ImitationPolicy, held_out: HeldOut) -> dict[str, float]:
     """Action MSE (normalised and raw) and gripper accuracy of an imitation policy."""
     with torch.no_grad():
-        predicted, gripper_logit = model(held_out.states, held_out.language, held_out.alpha)
+        predicted, gripper_logit, _ = model(held_out.states, held_out.language, held_out.alpha)
     error = predicted.numpy().astype(np.float64) - held_out.actions.numpy().astype(np.float64)
     result = {
         "reconstruction_mse": float(np.mean(error**2)),

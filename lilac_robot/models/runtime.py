@@ -10,10 +10,11 @@ ee-delta action into a twist as action * control_rate_hz.
 
 `ImitationRuntime.load(run_dir)` offers parse and act(observation, parse) -> (action (d,), gripper).
 
-Fast path: the network is re-implemented in numpy (`NumpyLatentDecoder`) with the FiLM terms
-gamma(l), beta(l) precomputed once per (exemplar, alpha); with alpha = 0 (or no language) the whole
-basis is state-independent and is computed once per utterance and cached. The torch module stays
-available (`run.model`) as the reference; the two agree to float32 precision (tested).
+Fast path: the basis path runs in numpy (`NumpyLatentDecoder`) on the module's own layers, with
+its FiLM terms gamma(l), beta(l) (`FusedContext.film_terms`, once per (exemplar, alpha)) and its
+Gram-Schmidt (`networks.gram_schmidt` in numpy arithmetic); with alpha = 0 (or no language) the
+whole basis is state-independent and is computed once per utterance and cached. The torch module
+stays available (`run.model`) as the reference; the two agree to float32 precision (tested).
 Raw-unit basis: B_raw[i, j] = B[i, j] * action_scale[j] (actions are normalised by scale only).
 """
 
@@ -37,7 +38,7 @@ from lilac_robot.language.parser import ParseResult, UtteranceParser
 from lilac_robot.language.prompt_gate import PromptBackend, PromptGate
 from lilac_robot.language.teaching import IndexVersions, TeachingRefused, taught_phrases, with_taught_phrase
 from lilac_robot.models.features import state_vector
-from lilac_robot.models.networks import LATENT_KINDS, UNIT_EPS, ImitationPolicy, LatentActionModel
+from lilac_robot.models.networks import LATENT_KINDS, UNIT_EPS, ImitationPolicy, LatentActionModel, gram_schmidt
 from lilac_robot.models.runs import Run, load_run
 from lilac_robot.robot.base import Observation
 
@@ -110,16 +111,13 @@ class NumpyLatentDecoder:
         self.head_layers = _mlp_layers(model.basis_head)
         no_context = _numpy(context.no_context)
         self.no_context_unit = no_context / max(float(np.linalg.norm(no_context)), UNIT_EPS)
-        self._film = context.film
+        self._context = context
 
     def film_terms(self, language: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(gamma, beta) for one embedding (L,)."""
-        if self._film is None:
-            return np.ones_like(self.no_context_unit), np.zeros_like(self.no_context_unit)
+        """(gamma, beta) for one embedding (L,): the module's own `FusedContext.film_terms`."""
         with torch.no_grad():
-            out = self._film(torch.as_tensor(language, dtype=torch.float32)).numpy()
-        half = out.shape[-1] // 2
-        return (1.0 + out[:half]).astype(np.float32), out[half:].astype(np.float32)
+            gamma, beta = self._context.film_terms(torch.as_tensor(language, dtype=torch.float32))
+        return _numpy(gamma), _numpy(beta)
 
     def condition(self, language: np.ndarray, alpha: float) -> UtteranceTerms:
         """The per-utterance terms for an embedding (L,) and a gate value (LILA/no-language use 1)."""
@@ -136,7 +134,7 @@ class NumpyLatentDecoder:
     def _head(self, features: np.ndarray, first_layer: Layer) -> np.ndarray:
         """The basis head with its first layer replaced by `first_layer` (the folded one), then Gram-Schmidt."""
         raw = _forward(features, [first_layer, *self.head_layers[1:]])
-        return gram_schmidt(raw.reshape(self.latent_dim, self.action_dim))
+        return orthonormal_rows(raw.reshape(self.latent_dim, self.action_dim))
 
     def bases(self, state_normalised: np.ndarray, conditioned: UtteranceTerms) -> np.ndarray:
         """Orthonormal (n, d) bases in normalised units for one normalised state (D,)."""
@@ -148,16 +146,10 @@ class NumpyLatentDecoder:
         return self._head(encoded, (conditioned.first_weight, conditioned.first_bias))
 
 
-def gram_schmidt(raw: np.ndarray) -> np.ndarray:
-    """Rows of (n, d) orthonormalised (twice-iterated classical Gram-Schmidt, as `networks.orthonormalize`)."""
-    out = np.empty_like(raw)
-    for i in range(raw.shape[0]):
-        v = raw[i]
-        for j in range(i):
-            v = v - v.dot(out[j]) * out[j]
-            v -= v.dot(out[j]) * out[j]
-        out[i] = v / max(math.sqrt(v.dot(v)), UNIT_EPS)
-    return out
+def orthonormal_rows(raw: np.ndarray) -> np.ndarray:
+    """Rows of one (n, d) float32 matrix orthonormalised: `networks.gram_schmidt` in numpy arithmetic."""
+    rows = gram_schmidt(list(raw), lambda v, b: v.dot(b), lambda v: v / max(math.sqrt(v.dot(v)), UNIT_EPS))
+    return np.stack(rows)
 
 
 @dataclass(frozen=True)
@@ -337,5 +329,5 @@ class ImitationRuntime(_LanguageRuntime):
         language, alpha = self.language_of(parse)
         state = torch.as_tensor(self.normalised_state(observation))[None]
         with torch.no_grad():
-            action, gripper_logit = self.model(state, torch.as_tensor(language)[None], torch.tensor([alpha]))
+            action, gripper_logit, _ = self.model(state, torch.as_tensor(language)[None], torch.tensor([alpha]))
         return action[0].numpy() * self.action_scale, float(gripper_logit[0] > 0)

@@ -1,13 +1,13 @@
 """The training loop behind `lilac train`: one plain loop for every model kind.
 
-Loss on a batch of normalised steps (s, a) with utterance embedding l and alpha label:
-    latent models:  L = mean ||B(s, l, alpha)^T z - a||^2,  z = tanh(Encoder(h', a))
-    imitation:      L = mean ||pi(s, l, alpha) - a'||^2 + BCE(g(s, l, alpha), gripper)
-Imitation uses DART-style noise injection (Laskey et al. 2017), offline: the commanded quantity
-of the state (TCP position for ee-delta, joint positions for joint-delta) is perturbed by
-delta ~ N(0, sigma^2 I) and the label is steered back towards the demonstration,
-a' = a - DART_RETURN_GAIN * delta, so the policy learns to recover from its own drift. (True DART
-re-queries the expert while collecting; the scripted expert can do that at generation time.)
+Each batch of normalised steps (s, a) with utterance embedding l and alpha label goes through the
+model's own `forward(s, l, alpha, targets)`, which returns the loss (`models.networks`: squared
+reconstruction error; imitation adds the gripper's BCE). Imitation uses DART-style noise injection
+(Laskey et al. 2017), offline: the commanded quantity of the state (TCP position for ee-delta,
+joint positions for joint-delta) is perturbed by delta ~ N(0, sigma^2 I) and the label is steered
+back towards the demonstration, a' = a - DART_RETURN_GAIN * delta, so the policy learns to recover
+from its own drift. (True DART re-queries the expert while collecting; the scripted expert can do
+that at generation time.)
 
 Optimiser AdamW; learning rate schedule cosine (to 0 over the epochs) or step (x0.1 at 50 % and
 75 %). The split is by episode, stratified by intent (an intent with fewer than three episodes
@@ -175,13 +175,13 @@ class Trainer:
         return torch.optim.lr_scheduler.MultiStepLR(self.optimizer, milestones=[epochs // 2, (3 * epochs) // 4], gamma=0.1)
 
     def loss(self, tensors: StepTensors, index: torch.Tensor | slice, rows: np.ndarray, noise: bool) -> torch.Tensor:
-        """The batch loss of the module docstring (`noise`: apply DART perturbations)."""
+        """The model's loss on a batch (`noise`: apply the DART perturbations of the module docstring)."""
         states, actions = tensors.states[index], tensors.actions[index]
         row_tensor = torch.as_tensor(rows)
         language, alpha = self.language[row_tensor], self.alphas[row_tensor]
         if isinstance(self.model, LatentActionModel):
-            reconstruction, _, _ = self.model(states, language, alpha, actions)
-            return torch.mean((reconstruction - actions) ** 2)
+            _, loss = self.model(states, language, alpha, actions)
+            return loss
         if noise and self.config.dart_sigma > 0:
             columns = self.dart_state_columns
             delta = torch.randn(states.shape[0], columns.stop - columns.start) * self.config.dart_sigma
@@ -193,9 +193,8 @@ class Trainer:
                 states[:, PROPRIO_DIM:] = (moved - self.dart_offset_mean) / self.dart_offset_std
             actions = actions.clone()
             actions[:, : delta.shape[1]] -= DART_RETURN_GAIN * delta * self.dart_action_inv_scale
-        predicted, gripper_logit = self.model(states, language, alpha)
-        gripper_loss = torch.nn.functional.binary_cross_entropy_with_logits(gripper_logit, tensors.gripper[index])
-        return torch.mean((predicted - actions) ** 2) + gripper_loss
+        _, _, loss = self.model(states, language, alpha, actions, tensors.gripper[index])
+        return loss
 
     def validation_loss(self) -> float:
         """Loss on the held-out episodes (no noise), or the training loss when nothing is held out."""

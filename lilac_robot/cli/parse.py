@@ -12,13 +12,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from lilac_robot.choices import GATE_NAMES
 from lilac_robot.errors import UserInputError
 
 
 def add_run_and_gate_arguments(parser: argparse.ArgumentParser, run_required: bool = True) -> None:
     """--run, --gate and the table/prompt options."""
     parser.add_argument("--run", type=Path, required=run_required, help="run directory (lilac train --out)")
-    parser.add_argument("--gate", choices=("learned", "prompt", "table"), help="alpha gate (default: the run's, normally learned)")
+    parser.add_argument("--gate", choices=GATE_NAMES, help="alpha gate (default: the run's, normally learned)")
     parser.add_argument("--table", type=Path, help="table gate: JSON object utterance -> 0, 0.5 or 1")
     parser.add_argument("--prompt-url", help="prompt gate: OpenAI-compatible base URL (else $LILAC_PROMPT_URL)")
     parser.add_argument("--prompt-model", help="prompt gate: model name (else $LILAC_PROMPT_MODEL)")

@@ -1,4 +1,8 @@
-"""`lilac train --model lilac|lila|nolang|imitation --data PATH --out runs/NAME`: train one model."""
+"""`lilac train --model lilac|lila|nolang|imitation --data PATH --out runs/NAME`: train one model.
+
+Every other flag is a `TrainConfig` setting, derived from its field (name, type, default, choices,
+help), so the command line cannot drift from the config it fills.
+"""
 
 from __future__ import annotations
 
@@ -6,32 +10,25 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import fields
 
 from lilac_robot.cli._common import path_argument
 from lilac_robot.errors import UserInputError
-from lilac_robot.methods import MODEL_METHODS
+from lilac_robot.models.train_config import TrainConfig
+
+FLAG_TYPES = {"int": int, "float": float, "str": str}  # TrainConfig's field annotations (strings under postponed evaluation)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("train", help="train LILAC, a baseline or imitation on a dataset; writes a run directory")
-    parser.add_argument("--model", required=True, choices=MODEL_METHODS, help="which model")
     parser.add_argument("--data", required=True, type=path_argument, help="dataset folder (lilac data generate / import-lila)")
     parser.add_argument("--out", required=True, type=path_argument, help="new run directory, e.g. runs/lilac")
-    parser.add_argument("--action-space", default="ee-delta", choices=("ee-delta", "joint-delta"), help="ee-delta (generated data) or joint-delta (LILA import)")
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--learning-rate", type=float, default=2e-3)
-    parser.add_argument("--weight-decay", type=float, default=1e-4)
-    parser.add_argument("--schedule", default="cosine", choices=("cosine", "step"))
-    parser.add_argument("--hidden-dim", type=int, default=128)
-    parser.add_argument("--val-fraction", type=float, default=0.2, help="share of each intent's episodes held out (intents with < 3 episodes stay in training)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--dart-sigma", type=float, default=0.005, help="imitation only: std of the DART state perturbation (m or rad)")
-    parser.add_argument("--encoder", default="all-MiniLM-L6-v2", help="sentence encoder: the bundled default or a local sentence-transformers folder")
-    parser.add_argument("--gate", default="learned", choices=("learned", "prompt", "table"), help="the run's default alpha gate at run time")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    parser.add_argument("--utterance-pairing", default="intent", choices=("intent", "episode"),
-                        help="which utterances a step is trained with: every phrasing of its intent in the dataset (default) or its own episode's")
+    for setting in fields(TrainConfig):  # one flag per setting, as TrainConfig declares it
+        required = setting.name == "model"  # a run's model is always said, never defaulted
+        default = "" if required else f"default {setting.default}"
+        parser.add_argument(f"--{setting.name.replace('_', '-')}", type=FLAG_TYPES[str(setting.type)], required=required,
+                            default=None if required else setting.default, choices=setting.metadata["choices"],
+                            help="; ".join(part for part in (setting.metadata["help"], default) if part))
     parser.add_argument("--force", action="store_true", help="replace an existing --out run (one lilac train wrote, holding nothing else) once the new run is complete")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard event files into the run folder")
@@ -43,26 +40,10 @@ def _run(args: argparse.Namespace) -> int:
     from lilac_robot.data.dataset import is_complete, read_episodes, read_manifest
     from lilac_robot.folders import check_output_folder
     from lilac_robot.models.runs import RUN_FILES, RUN_KIND
-    from lilac_robot.models.training import TrainConfig, train
+    from lilac_robot.models.training import train
 
     require_seed(args.seed)
-    config = TrainConfig(
-        model=args.model,
-        action_space=args.action_space,
-        epochs=args.epochs,
-        batch_size=args.batch_size,
-        learning_rate=args.learning_rate,
-        weight_decay=args.weight_decay,
-        schedule=args.schedule,
-        hidden_dim=args.hidden_dim,
-        val_fraction=args.val_fraction,
-        seed=args.seed,
-        dart_sigma=args.dart_sigma,
-        encoder=args.encoder,
-        gate=args.gate,
-        threads=args.threads,
-        utterance_pairing=args.utterance_pairing,
-    )
+    config = TrainConfig(**{setting.name: getattr(args, setting.name) for setting in fields(TrainConfig)})
     config.validate()
     if os.path.lexists(args.out) and not args.force:
         raise UserInputError(f"{args.out} already exists; choose a new --out folder or pass --force to replace it")

@@ -30,11 +30,12 @@ from typing import Literal
 
 import numpy as np
 
+from lilac_robot.choices import ACTION_SPACES
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import INTENT_IDS, alpha_label
 
 ActionSpace = Literal["ee-delta", "joint-delta"]
-ACTION_DIMS: dict[str, int] = {"ee-delta": 6, "joint-delta": 7}
+ACTION_DIMS: dict[str, int] = dict(zip(ACTION_SPACES, (6, 7)))
 Source = Literal["expert", "teleop", "lila-import", "lerobot-import"]
 SOURCES: tuple[str, ...] = ("expert", "teleop", "lila-import", "lerobot-import")
 LABEL_KINDS: tuple[str, ...] = ("executed", "expert", "intervention")

@@ -33,9 +33,9 @@ from typing import Any, Final
 
 import numpy as np
 
+from lilac_robot.choices import DEFAULT_ENCODER
 from lilac_robot.errors import UserInputError
 
-DEFAULT_ENCODER: Final[str] = "all-MiniLM-L6-v2"
 CACHE_SIZE: Final[int] = 4096
 # Largest |traced - eager| embedding component accepted for the traced single-sentence path.
 TRACE_TOLERANCE: Final[float] = 1e-4

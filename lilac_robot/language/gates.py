@@ -31,7 +31,6 @@ from lilac_robot.intents import ALPHA_VALUES
 from lilac_robot.io import atomic_path
 from lilac_robot.language.softmax import fit_softmax_regression, softmax_rows
 
-GATE_NAMES: Final[tuple[str, ...]] = ("learned", "prompt", "table")
 LEARNED_WEIGHTS_FILE: Final[str] = "gate_learned.safetensors"
 GATE_CONFIG_FILE: Final[str] = "gate.json"
 

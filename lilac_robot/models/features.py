@@ -19,7 +19,7 @@ Objects enter in the order `object_names` (a run stores the order it was trained
 
 Signatures others call: `state_vector(observation, object_names, state_features) -> (D,)` and
 `episode_states(episode, object_names=None, *, state_features) -> (T, D)`, float64; `state_features`
-has no default, a caller says which (new runs `DEFAULT_STATE_FEATURES`, old ones `LEGACY_STATE_FEATURES`).
+has no default, a caller says which (new runs `choices.DEFAULT_STATE_FEATURES`, old ones `LEGACY_STATE_FEATURES`).
 """
 
 from __future__ import annotations
@@ -28,13 +28,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lilac_robot.choices import STATE_FEATURES
 from lilac_robot.data.episode import Episode
 from lilac_robot.robot.base import Observation
 
 PROPRIO_DIM = 17  # 7 joints + 3 position + 6 orientation + 1 gripper
-STATE_FEATURES: tuple[str, ...] = ("absolute", "tcp-relative", "tcp-log")
 OFFSET_LOG_SCALE_M = 0.01  # tcp-log: offsets d enter as sign(d) log(1 + |d| / this), per axis
-DEFAULT_STATE_FEATURES = "tcp-log"
 LEGACY_STATE_FEATURES = "absolute"  # what a run config without the key was trained with
 
 

@@ -23,6 +23,7 @@ from typing import cast
 
 import numpy as np
 
+from lilac_robot.choices import UTTERANCE_PAIRINGS
 from lilac_robot.data.episode import ACTION_DIMS, ActionSpace, Episode
 from lilac_robot.errors import UserInputError
 from lilac_robot.models.features import episode_states
@@ -102,9 +103,6 @@ def check_action_space(episodes: Sequence[Episode], action_space: str, where: st
         total += float(np.abs(actions).sum())
     if total == 0.0:
         raise UserInputError(f"{where} has no {action_space} motion (every action is zero); pick the other --action-space")
-
-
-UTTERANCE_PAIRINGS: tuple[str, ...] = ("intent", "episode")
 
 
 def kept_episodes(episodes: Sequence[Episode], need_language: bool) -> list[int]:

@@ -28,7 +28,7 @@ import logging
 import math
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Final
 
@@ -36,80 +36,25 @@ import numpy as np
 import torch
 
 from lilac_robot import __version__
-from lilac_robot.data.episode import ACTION_DIMS, Episode
+from lilac_robot.data.episode import Episode
 from lilac_robot.errors import UserInputError
 from lilac_robot.folders import atomic_directory, check_output_folder
 from lilac_robot.io import write_json_atomic
-from lilac_robot.language.encoder import DEFAULT_ENCODER, resolve_encoder_path, shared_encoder
+from lilac_robot.language.encoder import DEFAULT_ENCODER, shared_encoder
 from lilac_robot.language.exemplars import DISTRACTORS, ExemplarIndex, choose_threshold
-from lilac_robot.language.gates import GATE_NAMES, LearnedGate
-from lilac_robot.models.features import DEFAULT_STATE_FEATURES, OFFSET_LOG_SCALE_M, PROPRIO_DIM, STATE_FEATURES, state_dim
-from lilac_robot.models.networks import MODEL_KINDS, ImitationPolicy, LatentActionModel, ModelConfig, build_model
+from lilac_robot.language.gates import LearnedGate
+from lilac_robot.models.features import OFFSET_LOG_SCALE_M, PROPRIO_DIM, state_dim
+from lilac_robot.models.networks import ImitationPolicy, LatentActionModel, ModelConfig, build_model
 from lilac_robot.models.curves import TrainingCurves
 from lilac_robot.models.normalization import Normalization
 from lilac_robot.models.quality import HeldOut, StepTensors, imitation_quality, latent_quality, step_tensors
 from lilac_robot.models.runs import METRICS_FILE, RUN_FILES, RUN_KIND, save_weights, write_run
-from lilac_robot.models.samples import UTTERANCE_PAIRINGS, Samples, build_samples, kept_episodes, with_no_language_row
+from lilac_robot.models.samples import Samples, build_samples, kept_episodes, with_no_language_row
+from lilac_robot.models.train_config import TrainConfig
 
 log = logging.getLogger(__name__)
 
-SCHEDULES: Final[tuple[str, ...]] = ("cosine", "step")
 DART_RETURN_GAIN: Final[float] = 0.5
-# Upper bounds of the integer settings (memory and time, not quality, set them).
-MAXIMA: Final[dict[str, int]] = {"epochs": 100_000, "batch_size": 1_000_000, "hidden_dim": 4096, "threads": 256}
-MAX_SEED: Final[int] = 2**63 - 4  # torch.manual_seed and the derived seed + 3 stay in range
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Settings of one training run (stored in config.json under "train")."""
-
-    model: str = "lilac"
-    action_space: str = "ee-delta"
-    epochs: int = 100
-    batch_size: int = 256
-    learning_rate: float = 2e-3
-    weight_decay: float = 1e-4
-    schedule: str = "cosine"
-    hidden_dim: int = 128
-    val_fraction: float = 0.2
-    seed: int = 0
-    dart_sigma: float = 0.005
-    encoder: str = DEFAULT_ENCODER
-    gate: str = "learned"
-    threads: int = 1
-    state_features: str = DEFAULT_STATE_FEATURES
-    utterance_pairing: str = "intent"
-
-    def validate(self) -> None:
-        """One sentence per bad setting."""
-        if self.model not in MODEL_KINDS:
-            raise UserInputError(f"unknown model {self.model!r}; choose one of: {', '.join(MODEL_KINDS)}")
-        if self.action_space not in ACTION_DIMS:
-            raise UserInputError(f"unknown action space {self.action_space!r}; choose one of: {', '.join(ACTION_DIMS)}")
-        if self.schedule not in SCHEDULES:
-            raise UserInputError(f"unknown schedule {self.schedule!r}; choose one of: {', '.join(SCHEDULES)}")
-        if self.utterance_pairing not in UTTERANCE_PAIRINGS:
-            raise UserInputError(f"unknown utterance pairing {self.utterance_pairing!r}; choose one of: {', '.join(UTTERANCE_PAIRINGS)}")
-        if self.state_features not in STATE_FEATURES:
-            raise UserInputError(f"unknown state features {self.state_features!r}; choose one of: {', '.join(STATE_FEATURES)}")
-        if self.gate not in GATE_NAMES:
-            raise UserInputError(f"unknown gate {self.gate!r}; choose one of: {', '.join(GATE_NAMES)}")
-        for name, maximum in MAXIMA.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= maximum:
-                raise UserInputError(f"--{name.replace('_', '-')} must be a whole number from 1 to {maximum}, got {value}")
-        if not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
-            raise UserInputError(f"--seed must be a whole number from 0 to {MAX_SEED}, got {self.seed}")
-        for name, value, low in (("learning-rate", self.learning_rate, "positive"), ("weight-decay", self.weight_decay, "non-negative"),
-                                 ("dart-sigma", self.dart_sigma, "non-negative")):
-            if not math.isfinite(value) or value < 0 or (low == "positive" and value == 0):
-                raise UserInputError(f"--{name} must be a finite {low} number, got {value}")
-        if not 0.0 <= self.val_fraction < 1.0:
-            raise UserInputError(f"--val-fraction must be in [0, 1), got {self.val_fraction}")
-        if not self.encoder.strip() or not Path(resolve_encoder_path(self.encoder)).is_dir():
-            raise UserInputError(f"--encoder {self.encoder!r} is neither the bundled {DEFAULT_ENCODER} nor a local sentence-transformers folder; "
-                                 "leave it out or give such a folder")
 
 
 def split_episodes(episodes: Sequence[Episode], val_fraction: float, seed: int) -> tuple[list[int], list[int]]:

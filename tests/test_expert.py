@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lilac_robot.data.expert import ScriptedExpert, rollout
+from lilac_robot.data.expert import ScriptedExpert
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.sim import SimRobot
+from lilac_robot.teleop.expert_session import rollout
 from lilac_robot.world import objects
 from lilac_robot.world.scene import World
 from lilac_robot.world.tasks import marbles_inside, marbles_poured, tilt_rad

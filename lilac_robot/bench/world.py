@@ -130,7 +130,7 @@ def replay_physics(world, recording: EpisodeRecording) -> tuple[float, float, bo
 
 def record_episodes(world, tasks: tuple[str, ...], seeds: range) -> list[EpisodeRecording]:
     """Run the expert on every (task, seed) and record each episode's `mj_step` calls."""
-    from lilac_robot.data.expert import rollout
+    from lilac_robot.teleop.expert_session import rollout
     from lilac_robot.robot.sim import SimRobot
 
     recordings = []
@@ -149,7 +149,7 @@ def _median(values: list[float], digits: int = 1) -> float:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from lilac_robot.data.expert import rollout
+    from lilac_robot.teleop.expert_session import rollout
     from lilac_robot.robot.sim import SimRobot
     from lilac_robot.world.scene import World
 

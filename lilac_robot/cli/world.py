@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     expert.add_argument("--task", default="all", help="'all' or comma-separated task ids")
     expert.add_argument("--seeds", type=int, default=50, help="seeds 0..N-1 per task")
     expert.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted or fixed (default nominal)")
-    expert.add_argument("--rate", type=float, default=10.0, help="control rate, Hz (divides 500)")
+    expert.add_argument("--rate", type=float, default=10.0, help="control rate, Hz (divides 500, at most 100)")
     expert.add_argument("--video", type=path_argument, default=None, help="folder for one MP4 per episode (must not exist)")
     expert.set_defaults(handler=_expert)
 
@@ -70,8 +70,11 @@ def _expert(args: argparse.Namespace) -> int:
         raise UserInputError(f"--seeds must be at least 1, got {args.seeds}")
     require_positive("rate", args.rate)
     from lilac_robot.robot.sim import substeps_per_period
+    from lilac_robot.teleop.session import MAX_RATE_HZ
 
     substeps_per_period(args.rate)  # validates the rate before any output
+    if args.rate > MAX_RATE_HZ:
+        raise UserInputError(f"--rate {args.rate:g} Hz is above the session loop's {MAX_RATE_HZ:g} Hz, which the expert runs on; choose a lower rate")
     if args.video is None:
         _run_expert_table(tasks, args, video_dir=None)
         return 0
@@ -83,7 +86,7 @@ def _expert(args: argparse.Namespace) -> int:
 def _run_expert_table(tasks: tuple[str, ...], args: argparse.Namespace, video_dir: Path | None) -> None:
     from tqdm import tqdm
 
-    from lilac_robot.data.expert import rollout
+    from lilac_robot.teleop.expert_session import rollout
     from lilac_robot.robot.sim import SimRobot
     from lilac_robot.world.scene import World
 

@@ -67,14 +67,13 @@ v = K_LIN (e* - e) + w x (p - e)) while the edge sinks to `POUR_EDGE_ABOVE_RIM_M
 `POUR_EDGE_LOST_M` off while tilted (a person steering cannot always hold it), the tilt is held
 and the edge brought back to within `POUR_EDGE_RECENTRED_M` while nothing pours yet (tilt under
 `POUR_SLOW_FROM_RAD`), and the cup levelled first once it would pour off target: levelling at any
-tilt had users tilt and level the cup in a loop until the time ran out. The marbles do not
+tilt would have a steering user tilt and the expert level the cup in turn until the time runs out. The marbles do not
 collide with the robot (see `world/objects.py`), so the fingers around the mouth never block them.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
@@ -349,47 +348,3 @@ class ScriptedExpert:
     def _hold(self, obs: Observation, phase: str, gripper: float) -> Command:
         self.phase = phase
         return Command(twist_base=np.zeros(6), gripper=gripper)
-
-
-@dataclass(frozen=True)
-class RolloutResult:
-    """Outcome of one expert episode."""
-
-    task_id: str
-    seed: int
-    success: bool
-    failure_cause: str | None
-    steps: int
-    sim_time_s: float
-
-
-def rollout(robot, task_id: str, seed: int, frame_callback=None) -> RolloutResult:
-    """Run the expert on `robot` (a `SimRobot` built with `task=task_id`) from scene `seed`.
-
-    Every command passes through a `SafetyFilter` around `robot`, as every command to a backend
-    must. The episode ends at success, at a failure (see `world/tasks.py`), or when the expert is
-    done and two more seconds have not brought success. `frame_callback(robot)` is called after
-    every control step (e.g. to record video).
-    """
-    from lilac_robot.robot.safety import SafetyFilter
-
-    guarded = SafetyFilter(robot)
-    observation = guarded.reset(seed)
-    expert = ScriptedExpert(task_id, robot.control_rate_hz)
-    expert.reset(observation)
-    settle_steps = int(2.0 * robot.control_rate_hz)
-    steps = 0
-    status = robot.task.evaluate(robot.world)
-    while not status.done:
-        command = expert.act(observation)
-        guarded.command(command.twist_base, command.gripper)
-        observation = guarded.observe()
-        status = robot.task_status
-        steps += 1
-        if frame_callback is not None:
-            frame_callback(robot)
-        if expert.done:
-            settle_steps -= 1
-            if settle_steps <= 0:
-                break
-    return RolloutResult(task_id, seed, status.success, status.failure_cause or (None if status.success else "incomplete"), steps, observation.time_s)

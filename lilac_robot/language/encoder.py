@@ -6,14 +6,14 @@ the user has allowed it: the CLI sets `HF_HUB_OFFLINE=1` unless told otherwise).
 
 Embeddings are L2-normalised float32 rows, so the cosine similarity of two utterances is their dot
 product. Encodings are cached per exact string: the control loop sees the same corrections often.
-Encoding runs on `threads` torch threads (default 1): on a loaded 2-core machine two threads made
-one short sentence 7x slower (225 ms vs 32 ms) through oversubscription.
+Encoding runs on `threads` torch threads (default 1): more threads than free cores oversubscribe
+them and slow a short sentence down (figures: docs/benchmarks.md, "Correction latency").
 
 One utterance at a time (the correction path) skips `SentenceTransformer.encode` (length sorting,
 batching, device and dtype round trips) and runs the model's modules on the unpadded tokens under
 `torch.inference_mode`, through a TorchScript trace of the whole pipeline (transformer, pooling,
-normalisation) frozen with its weights as constants (`torch.jit.freeze`, `optimize_for_inference`).
-On this machine that took a 3-30 token sentence from 9-18 ms to 6-14 ms. The trace is built and
+normalisation) frozen with its weights as constants (`torch.jit.freeze`, `optimize_for_inference`),
+which is faster than the eager modules (docs/benchmarks.md). The trace is built and
 checked against the eager model on two sentences of different length when the encoder loads
 (about 1 s, which also warms up every kernel); if tracing fails or disagrees by more than
 `TRACE_TOLERANCE`, the eager modules are used. Batches (training, exemplars) use `encode`.

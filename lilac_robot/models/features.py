@@ -6,12 +6,11 @@ All positions are in the robot's base frame, and with `state_features="tcp-relat
 enters as its offset from the TCP, d = p_obj - p_tcp (m, base frame), instead of its absolute
 position; with "tcp-log" (what `lilac train` uses) as that offset compressed per axis,
 sign(d) log(1 + |d| / OFFSET_LOG_SCALE_M), so the last centimetres before a grasp span as many
-units as the decimetres across the table (`compress_offsets`). The offset is what the expert's motion depends on (approach =
-move along the offset), and one demonstration sweeps it over a whole range of values, whereas an
-absolute object position is a single value per scene: with 10 scenes per task, an unseen scene
-put every state 2.5-4 standard deviations from the nearest training state (normalised, 38-D) and
-the learned control spaces lost half of the wanted approach motion. Runs written before the
-option existed have no `state_features` in their config and read as "absolute". The tool orientation enters as its rotation matrix's
+units as the decimetres across the table (`compress_offsets`). The offset is what the expert's
+motion depends on (approach = move along the offset), and one demonstration sweeps it over a whole
+range of values, whereas an absolute object position is a single value per scene (what that did
+to unseen scenes: docs/results.md, "Session 1"). A run config without `state_features` reads as
+`LEGACY_STATE_FEATURES` ("absolute"). The tool orientation enters as its rotation matrix's
 first two columns, r6(R) = [R[:, 0], R[:, 1]] (Zhou et al. 2019): unlike a quaternion it is
 continuous and unique (q and -q are the same rotation), so nearby poses give nearby states.
 Objects enter in the order `object_names` (a run stores the order it was trained with; normally

@@ -22,8 +22,8 @@ def build_model() -> mujoco.MjModel:
     """A scene model for one World, equal to the compiled scene and referenced by nothing else.
 
     Each World may change its own model (the grasp assist writes weld poses and collision bits),
-    so Worlds never share one. Copying the compiled scene costs ~40 ms (52 MB, mostly the arm's
-    visual meshes and their bounding-volume trees), so a model that nothing references any more
+    so Worlds never share one. Copying the compiled scene is slow (52 MB, mostly the arm's visual
+    meshes and their bounding-volume trees; docs/benchmarks.md), so a model that nothing references any more
     (its World and every MjData, renderer or caller holding it are gone: CPython's reference
     count says so) is handed out again instead, after every field a caller could have changed is
     restored from the compiled scene: all arrays below 64 kB and the physics options. The mesh,
@@ -68,7 +68,7 @@ def _restorable_arrays() -> tuple[str, ...]:
 
 
 def _restore_from(model: mujoco.MjModel, template: mujoco.MjModel) -> None:
-    """Write the template's small arrays and physics options back into a reused `model` (~1 ms)."""
+    """Write the template's small arrays and physics options back into a reused `model`."""
     for name in _restorable_arrays():
         np.copyto(getattr(model, name), getattr(template, name))
     for name in dir(template.opt):

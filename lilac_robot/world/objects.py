@@ -324,7 +324,7 @@ def add_marbles(spec: mujoco.MjSpec) -> None:
     A frictionless sphere cannot be made to spin: every contact force acts along a normal through
     its centre and gravity acts at the centre. Its three rotational degrees of freedom would stay
     at rest forever, so they are left out; that takes 24 of the 48 marble velocities out of every
-    step's dynamics and makes a step with the marbles awake ~25% cheaper.
+    step's dynamics (the saving: docs/benchmarks.md, "Simulated world speed").
     """
     for i in range(NUM_MARBLES):
         body = spec.worldbody.add_body()

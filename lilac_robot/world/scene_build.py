@@ -171,7 +171,7 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
     floor = world.add_geom()
     floor.name = "floor"
     # A slab, not a plane: a plane's bounding box is infinite, so every awake body would be
-    # tested against it on every step (~12% of an idle arm's step).
+    # tested against it on every step (cost: docs/benchmarks.md, "Simulated world speed").
     floor.type = mujoco.mjtGeom.mjGEOM_BOX
     floor.size = [3.0, 3.0, 0.05]
     floor.pos = [0.0, 0.0, -0.80]
@@ -202,9 +202,8 @@ def set_physics_options(spec: mujoco.MjSpec) -> None:
     spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.option.tolerance = 1e-5
     # Conjugate gradient rather than Newton: the same convex problem to the same tolerance, and
-    # here cheaper per step (min-of-10 over held-object states: -15% with the cup and marbles held,
-    # -4..-11% carrying a pick object), since Newton factorises the whole island's Hessian (arm,
-    # welded object and the marbles resting in it: ~39 DoF) on every step.
+    # cheaper per step here (docs/benchmarks.md, "Simulated world speed"), since Newton factorises
+    # the whole island's Hessian (arm, welded object and the marbles resting in it: ~39 DoF) on every step.
     spec.option.solver = mujoco.mjtSolver.mjSOL_CG
 
 

@@ -1,3 +1,4 @@
+# Exercised by tests/test_train_config.py
 """The names a setting may take: what the command line offers and the configs check.
 
 Standard library only (no numpy, no torch), so the CLI's argument parsers can list them and

@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_arguments.py, tests/test_faults_files.py
 """Exceptions shared by every layer.
 
 `UserInputError` is the one a person sees: its message is a single sentence saying what was wrong

@@ -1,3 +1,4 @@
+# Exercised by tests/test_gym.py
 """Gymnasium environments, one per task: `lilac_robot/PickBanana-v0`, ... (see `ENV_IDS`).
 
 Importing this module registers them, so either

@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_arguments.py
 """The methods compared: one id per controller, and which of them a trained model drives.
 
 `METHODS` is the order evaluations, reports and the CLI list them in. The latent-action methods

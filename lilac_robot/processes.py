@@ -1,3 +1,4 @@
+# Exercised by tests/test_generate.py, tests/test_evaluation_runner.py
 """Work spread over spawned worker processes: the one pool generation, evaluation and aggregation use.
 
 `worker_pool(K, initializer=f, initargs=a)` is a pool of K processes started with the "spawn"

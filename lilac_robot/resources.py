@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_arguments.py, tests/test_generate.py
 """What this machine allows: usable CPUs, how many worker processes to start, free disk and memory.
 
 Long jobs check these before they start, so a count the machine cannot hold is refused in one

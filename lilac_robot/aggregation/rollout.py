@@ -1,3 +1,4 @@
+# Exercised by tests/test_aggregation.py
 """One aggregation rollout: a simulated user steers the model under test, the expert takes the arm over
 when the user is stuck, and every visited state is labelled with the expert's command.
 

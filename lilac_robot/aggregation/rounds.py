@@ -1,3 +1,4 @@
+# Exercised by tests/test_aggregation.py
 """Rounds of data aggregation: roll out, label, add, retrain (`lilac data aggregate`).
 
 For rounds r = 1 .. R, with D_0 the input dataset and M_1 the input run:

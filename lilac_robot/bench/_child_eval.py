@@ -1,3 +1,4 @@
+# Exercised by tests/test_bench_children.py
 """Run one evaluation grid with the checkout on PYTHONPATH (see `_children.py`); `bench eval`'s worker.
 
 Arguments: methods, tasks, conditions, users (a list of user groups, run in one pool), episodes

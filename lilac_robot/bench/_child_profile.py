@@ -1,3 +1,4 @@
+# Exercised by tests/test_bench_children.py
 """Where an evaluation episode's CPU time goes, with the checkout on PYTHONPATH (see `_children.py`).
 
 Run as a script by `lilac bench profile`. It does in one process what one evaluation worker does:

@@ -1,3 +1,4 @@
+# Exercised by tests/test_cli_bench.py
 """`lilac bench console`: teaching latency, and the console page's update latency in a real browser.
 
 Teaching (`teach_*`): a small LILAC run (the default architecture trained one epoch on synthetic

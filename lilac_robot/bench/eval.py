@@ -1,3 +1,4 @@
+# Exercised by tests/test_bench_children.py
 """`lilac bench eval`: episodes per second of the full evaluation harness on the acceptance mix.
 
 The harness (simulated user -> session loop -> controller -> safety filter -> SimRobot, task

@@ -1,3 +1,4 @@
+# Exercised by tests/test_cli_bench.py
 """`lilac bench models`: training time, decode latency (fast path vs the reference way), correction latency.
 
 * train_seconds: `train()` of LILAC with the default settings (100 epochs; `--quick`: 20), everything

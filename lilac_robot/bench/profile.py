@@ -1,3 +1,4 @@
+# Exercised by tests/test_cli_bench.py
 """`lilac bench profile`: where an evaluation episode's CPU time goes, by part of the loop.
 
 One process does what one evaluation worker does (`_child_profile.py`): it starts, imports the

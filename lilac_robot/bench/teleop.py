@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_bench.py
 """`lilac bench teleop`: time one full control step of the session loop in simulation.
 
 A step is: poll the input source, the controller's step (for latent actions: decode), the safety

@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_bench.py
 """`lilac bench world`: simulated seconds per wall second for the scripted expert at 10 Hz, beside
 the bare physics of the same episodes.
 

@@ -1,3 +1,4 @@
+# Exercised by tests/test_cli.py
 """`python -m lilac_robot.cli` runs the `lilac` command."""
 
 import sys

@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_arguments.py
 """Argument validation shared by the command modules: each failure is one sentence, exit code 2."""
 
 from __future__ import annotations

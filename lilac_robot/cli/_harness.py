@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_arguments.py
 """The evaluation-harness part of `lilac eval` (arguments and handler; registered by `cli/eval.py`).
 
     lilac eval --runs DIR... --methods lilac,lila,endeff,nolang,imitation --tasks all --episodes N

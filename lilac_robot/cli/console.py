@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_parts.py
 """`lilac console`: a browser page for sessions and user studies, served on this machine."""
 
 from __future__ import annotations

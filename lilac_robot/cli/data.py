@@ -1,3 +1,4 @@
+# Exercised by tests/test_dataset_cli.py, tests/test_aggregation.py
 """`lilac data ...`: generate demonstrations, import the public LILA dataset, export to and import from
 LeRobot datasets, inspect and plot datasets."""
 

@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_runner.py, tests/test_faults_arguments.py
 """`lilac eval latent --run R --data PATH`: held-out quality of a trained run, as one JSON object.
 
 The positional `target` chooses what to evaluate. `latent` (the model's figures: reconstruction,

@@ -1,3 +1,4 @@
+# Exercised by tests/test_train.py
 """`lilac gate --run R [--gate learned|prompt|table] "utterance"...`: the alpha each utterance gets.
 
 `lilac gate annotate DATA --run R --gate prompt --out table.json` asks the gate for every distinct

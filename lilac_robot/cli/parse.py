@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_safety.py, tests/test_faults_arguments.py
 """`lilac parse --run R "utterance"...`: what a run understands each utterance as, one JSON per line.
 
 Also home of the options and helpers `lilac gate` shares: gate choice, prompt backend, utterance input.

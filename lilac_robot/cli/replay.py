@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_cli.py
 """`lilac replay LOG`: re-run a logged session in simulation and check it reproduces every command."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_simulated.py, tests/test_study_design.py
 """`lilac study run | simulate | report | status`: within-subjects user studies, from protocol to Fig. 4.
 
 Every argument and the protocol are validated before anything is written or served; a bad one is

@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_cli.py, tests/test_teleop_takeover.py
 """`lilac teleop`: drive the (simulated or real) arm with a joystick and language."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_cli.py
 """`lilac world render|expert`: look at the simulated scene, and measure the scripted expert."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_browser.py, tests/integration/test_console_franka.py
 """`ConsoleApp`: the browser console as one object, for `lilac console`, tests, benchmarks and studies.
 
     app = ConsoleApp(ConsoleSettings(run=RUN), port=8080)      # serves http://127.0.0.1:8080

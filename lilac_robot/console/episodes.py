@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_browser.py, tests/test_console_parts.py
 """Episodes driven from the console page: one session loop at a time, on a worker thread.
 
 `Episodes.start(EpisodeRequest(task, method, condition, seed, ...))` builds the controller (cached

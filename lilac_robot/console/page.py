@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_parts.py
 """The console page: viser GUI panels around the live scene, wired to `console.episodes.Episodes`.
 
 Right (the main panel), for the person at the stick:

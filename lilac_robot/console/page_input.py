@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_parts.py
 """The browser page as an input device and a language console, and the session's input source.
 
 Everything the page sends arrives on viser's callback threads; the session loop polls once per

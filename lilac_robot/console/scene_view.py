@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_browser.py, tests/test_console_parts.py
 """The live 3-D scene of the console page: the MuJoCo bodies through mjviser, and the control space.
 
 mjviser turns every visible geom of a compiled MuJoCo model into viser meshes, once, and moves

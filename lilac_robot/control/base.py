@@ -1,3 +1,4 @@
+# Exercised by tests/test_control_endeff.py, tests/test_control_imitation.py
 """The controller contract: what a person (or simulated user) does, and what reaches the robot.
 
 Everything a person can do reaches a controller as a `UserInput`; a controller answers each with a

@@ -1,3 +1,4 @@
+# Exercised by tests/test_control_endeff.py, tests/test_control_imitation.py
 """The gripper toggle every controller shares: one button opens a closed gripper and closes an open one."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# Exercised by tests/test_takeover.py
 """A controller that drives the arm on its own: each step it sends a plan's command for the observation.
 
 The takeover controller of simulated data aggregation (`aggregation`): where a person would take

@@ -1,3 +1,4 @@
+# Exercised by tests/test_session_stop.py
 """What a spoken stop does in every controller: zero motion at once, then nothing moves until the
 person shows they mean to go on.
 

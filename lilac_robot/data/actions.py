@@ -1,3 +1,4 @@
+# Exercised by tests/test_dataset.py
 """Actions from recorded states: the `ee-delta` and `joint-delta` action spaces of an episode.
 
 For states observed at control steps t = 0 .. T-1 (one control period apart):

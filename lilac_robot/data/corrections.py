@@ -1,3 +1,4 @@
+# Exercised by tests/test_generate.py
 """Correction motions: the tool twist a correction asks for, step by step, from a given state.
 
 Pure corrections (alpha 0) need no scene context: the twist is a constant speed along the

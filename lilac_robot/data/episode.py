@@ -1,3 +1,4 @@
+# Exercised by tests/test_dataset.py, tests/test_lerobot.py
 """The in-memory episode: the unit that datasets store, models train on and evaluations record.
 
 One episode is one demonstration of one intent (a task or a correction). Arrays have one row per

@@ -1,3 +1,4 @@
+# Exercised by tests/test_dataset.py, tests/test_faults_files.py
 """One episode file: the HDF5 layout of docs/dataset-format.md, written atomically and read with
 every array's link, type and declared size checked before it is read (external links never
 followed); `UserInputError` naming the file for any problem.

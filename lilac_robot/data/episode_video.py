@@ -1,3 +1,4 @@
+# Exercised by tests/test_lerobot.py
 """Camera frames of a recorded simulated episode, drawn from its recorded states (for `--video` exports).
 
 A kinematic render, not a re-simulation: for every step the scene of the episode's seed is posed

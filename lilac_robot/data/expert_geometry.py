@@ -1,3 +1,4 @@
+# Exercised by tests/test_expert.py
 """Grasp, placement and pour geometry of the scripted expert, from privileged observations (base frame, m, rad).
 
 A `Grasp` is where the TCP closes on the carried object (`grasp_for`): its point, the hand yaw psi

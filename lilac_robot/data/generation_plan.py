@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_arguments.py, tests/test_faults_files.py
 """What `lilac data generate` makes: the `GenerationPlan` (its settings and their limits) and the
 `JobPlan`, one `DemoJob` per task demonstration with the corrections it hosts, computed on demand.
 

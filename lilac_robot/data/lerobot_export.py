@@ -1,3 +1,4 @@
+# Exercised by tests/test_lerobot.py
 """`lilac data export DATASET --format lerobot --out DIR`: a lilac dataset as a LeRobotDataset v3.0.
 
 The layout and every column are described in `data.lerobot_format`. Written with pyarrow and the

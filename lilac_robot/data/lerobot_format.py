@@ -1,3 +1,4 @@
+# Exercised by tests/test_lerobot.py
 """The LeRobotDataset v3.0 layout as lilac-robot writes and reads it (`lerobot_export`, `lerobot_import`).
 
     DIR/

@@ -1,3 +1,4 @@
+# Exercised by tests/test_lerobot.py
 """`lilac data import-lerobot DIR --out FOLDER`: a LeRobotDataset v3.0 of a Franka as a lilac dataset.
 
 What is read, per episode (frames in `frame_index` order; layout in `data.lerobot_format`):

@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_files.py, tests/test_lila_import.py
 """Import the public LILA dataset (Karamcheti et al., CoRL 2021) as this project's episodes.
 
 The release has two folders (splits), each with `<task>.pkl` and `<task>.jsonl` per task:

@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_files.py, tests/test_lila_import.py
 """Object positions for LILA demonstrations, estimated from where the gripper grasped, released and poured.
 
 LILA recorded only the arm (joint positions, velocities, torques) and when the gripper toggled, not

@@ -1,3 +1,4 @@
+# Exercised by tests/test_perturb.py
 """Perturbed demonstrations (DART for latent actions, after Laskey et al. 2017): the burst schedule.
 
 With `perturb` = f > 0, the expert's executed motion is pushed off its path in short bursts:

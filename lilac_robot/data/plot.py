@@ -1,3 +1,4 @@
+# Exercised by tests/test_dataset_cli.py
 """3-D picture of a dataset: the tool-centre-point path of every episode, one colour per intent."""
 
 from __future__ import annotations

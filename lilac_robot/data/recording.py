@@ -1,3 +1,4 @@
+# Exercised by tests/test_record.py, tests/test_teleop_takeover.py
 """Build an `Episode` from a sequence of robot observations (generation, recording, import all agree).
 
 Row t is observation t with the gripper command in force from it; actions are differences of

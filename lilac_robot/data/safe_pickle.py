@@ -1,3 +1,4 @@
+# Exercised by tests/test_lila_import.py
 """A restricted unpickler for pickles of plain numpy arrays (the public LILA release).
 
 A pickle can name any importable callable and make the loader call it, so loading a stranger's

@@ -1,3 +1,4 @@
+# Exercised by tests/test_dataset_cli.py
 """What a dataset holds, at a glance: counts per intent, steps, utterances and action statistics."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_report.py
 """Aggregate episode records into the documented `results.json` structure.
 
 Shape (every summary has the same keys; see `summarise`):

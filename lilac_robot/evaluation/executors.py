@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_runner.py, tests/test_ray_executor.py
 """Where evaluation episodes run: the local process pool (`harness`) or a Ray cluster.
 
     local   `workers` spawned processes on this machine (the default; `harness.run_episodes`)

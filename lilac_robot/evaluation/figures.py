@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_report.py
 """Matplotlib figures of an evaluation (Agg backend: files only, no display needed).
 
 - `plot_trajectories`: one 3-D panel per task with one end-effector path per method, solid while

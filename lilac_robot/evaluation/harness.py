@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_runner.py, tests/test_ray_executor.py
 """The evaluation harness behind `lilac eval`: run the episode grid, write the results folder.
 
 Output folder (written as a whole through `folders.atomic_directory`, kind `RESULTS_KIND`; never

@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_runner.py, tests/test_aggregation.py
 """What an evaluation runs: the grid of episodes and the seeds that make each one repeatable.
 
 Episode i (0-based) of a (method, task, condition) cell uses scene seed `base_seed + i`, the user

@@ -1,3 +1,4 @@
+# Exercised by tests/test_evaluation_report.py
 """`EpisodeRecord`: what one evaluated episode leaves behind, and its JSON-lines form.
 
 A record holds the per-episode measures (definitions in `evaluation.metrics`) and the trace the

@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_reading.py
 """Does what an utterance says fit the intent the encoder matched it to? A lexical check that can
 only reject.
 

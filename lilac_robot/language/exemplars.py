@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_index_and_gates.py, tests/test_console_parts.py
 """The exemplar index ("unnatural language processing", Marzoev et al. 2020).
 
 A model trained on a few hundred utterances must not be fed embeddings it has never seen, so every

@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_index_and_gates.py, tests/test_language_prompt_gate.py
 """Alpha gates: how much scene context an utterance needs (1 instruction, 0.5 in-between, 0 correction).
 
 All gates share one interface, `AlphaGate.alpha(utterance, embedding, exemplar) -> float` with

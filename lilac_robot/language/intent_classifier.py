@@ -1,3 +1,4 @@
+# Exercised by tests/test_retrieval_directions.py
 """Which intent an utterance names: softmax regression on the exemplar embeddings.
 
 Nearest-exemplar retrieval alone confuses opposite directions: all-MiniLM-L6-v2 puts "move to the

@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_reading.py
 """The domain's word classes: which words name a direction, a scene object, a kind of motion, a
 negation, a self-repair or a stop.
 

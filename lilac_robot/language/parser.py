@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_safety.py, tests/test_control_imitation.py
 """`UtteranceParser`: utterance -> `ParseResult`, the whole language chain of docs/architecture.md.
 
 screen (`utterance`) -> read (`reading`: stop, self-repair, negation) -> encode (`encoder`) ->

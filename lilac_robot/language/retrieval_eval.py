@@ -1,3 +1,4 @@
+# Exercised by tests/test_retrieval_directions.py
 """How well an utterance parser understands a vocabulary of labelled paraphrases.
 
 For sentences s with true intents t(s), a parser returns (intent p(s), accepted a(s)). Reported:

@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_index_and_gates.py, tests/test_language_prompt_gate.py
 """Class-balanced softmax regression on sentence embeddings (shared by the learned gate and the intent classifier).
 
 For unit embeddings x_i (dim d) with labels y_i in {0, ..., K-1}:

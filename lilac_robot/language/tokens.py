@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_reading.py
 """Words and clause boundaries of an utterance: the first step of `language.reading`.
 
 The text is cut into words and clause boundaries (, ; : . ! ? dashes and ellipses): each word is

@@ -1,3 +1,4 @@
+# Exercised by tests/test_language_index_and_gates.py, tests/test_language_reading.py
 """Screening raw utterances before anything reads them.
 
 Whatever a person types or a speech recogniser returns arrives here first: empty strings,

@@ -1,3 +1,4 @@
+# Exercised by tests/test_train.py
 """Held-out quality of a saved run on any dataset (`lilac eval latent`).
 
 Every step of the dataset is paired with one of its episode's utterances (seeded draw); the model

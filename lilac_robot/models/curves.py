@@ -1,3 +1,4 @@
+# Exercised by tests/test_train_curves.py
 """Training curves as TensorBoard event files in the run folder (`lilac train`, on by default).
 
 Scalars written, step = epoch index (0-based):

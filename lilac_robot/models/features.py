@@ -1,3 +1,4 @@
+# Exercised by tests/test_models_properties.py, tests/test_perturb.py
 """The one definition of a model's state vector.
 
     s = [ q (7, rad) | p_tcp (3, m) | r6(R_tcp) (6) | w_gripper (1, m) | p_obj_1 .. p_obj_N (3 each, m) ]

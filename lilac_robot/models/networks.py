@@ -1,3 +1,4 @@
+# Exercised by tests/test_models_properties.py
 """The PyTorch models and their losses: LILAC, LILA, no-language latent actions, and language-conditioned imitation.
 
 Notation: s the normalised state (D), l the unit sentence embedding of the retrieved exemplar (L),
@@ -31,7 +32,7 @@ so they always return a loss; imitation returns loss None without targets (run t
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from typing import Any, Final, TypeVar
 
@@ -70,7 +71,7 @@ def unit(x: torch.Tensor) -> torch.Tensor:
 Rows = TypeVar("Rows", torch.Tensor, np.ndarray)
 
 
-def gram_schmidt(rows: Sequence[Rows], inner: Callable[[Rows, Rows], Rows], unit_of: Callable[[Rows], Rows]) -> list[Rows]:
+def gram_schmidt(rows: Iterable[Rows], inner: Callable[[Rows, Rows], Rows], unit_of: Callable[[Rows], Rows]) -> list[Rows]:
     """Gram-Schmidt on `rows` in any arithmetic: row i minus its projections inner(v, b) b on the
     rows b < i, made unit by `unit_of`. The torch module (`orthonormalize`) and the numpy fast path
     (`models.runtime`) are both this one algorithm.

@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_files.py, tests/test_train.py
 """Normalisation statistics stored with every run (`normalization.json`).
 
 States: s_n = (s - mean) / std per dimension, std floored at `STD_FLOOR` so a dimension that never

@@ -1,3 +1,4 @@
+# Exercised by tests/test_train.py, tests/test_train_curves.py
 """Held-out quality of a latent-action model (and of an imitation policy).
 
 For held-out steps i with normalised state s_i, language l_i, gate value alpha_i, normalised action

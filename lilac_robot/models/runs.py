@@ -1,3 +1,4 @@
+# Exercised by tests/test_faults_files.py, tests/test_faults_kills.py
 """Run directories: everything a trained model needs at run time, and nothing pickled.
 
     RUN/

@@ -1,3 +1,4 @@
+# Exercised by tests/test_models_properties.py, tests/test_faults_files.py
 """The inference runtime that controllers call once per control step.
 
 `LatentActionRuntime.load(run_dir)` (LILAC, LILA, no-language) offers
@@ -148,8 +149,7 @@ class NumpyLatentDecoder:
 
 def orthonormal_rows(raw: np.ndarray) -> np.ndarray:
     """Rows of one (n, d) float32 matrix orthonormalised: `networks.gram_schmidt` in numpy arithmetic."""
-    rows = gram_schmidt(list(raw), lambda v, b: v.dot(b), lambda v: v / max(math.sqrt(v.dot(v)), UNIT_EPS))
-    return np.stack(rows)
+    return np.array(gram_schmidt(raw, np.dot, lambda v: v / max(math.sqrt(v.dot(v)), UNIT_EPS)))
 
 
 @dataclass(frozen=True)

@@ -1,3 +1,4 @@
+# Exercised by tests/test_aggregation.py, tests/test_perturb.py
 """Episodes -> the arrays a model trains on: per step a state, an action, a gripper command and the
 episode's utterances (each a row of the run's exemplar index).
 

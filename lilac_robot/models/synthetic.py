@@ -1,3 +1,4 @@
+# Exercised by tests/test_models_properties.py, tests/test_console_browser.py
 """Synthetic demonstrations with a known latent structure, for tests and as a benchmark fallback.
 
 Not a simulation: no physics, no inverse kinematics. Each episode moves the tool in a straight line

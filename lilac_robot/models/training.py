@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_browser.py, tests/test_faults_kills.py
 """The training loop behind `lilac train`: one plain loop for every model kind.
 
 Each batch of normalised steps (s, a) with utterance embedding l and alpha label goes through the

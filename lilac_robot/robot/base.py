@@ -1,3 +1,4 @@
+# Exercised by tests/test_sim_robot.py, tests/test_control_endeff.py
 """The contract every robot backend keeps: `Observation`, `Command` and the `Robot` protocol.
 
 Frames and units: everything is in the robot's *base* frame (x forward across the table, y to the

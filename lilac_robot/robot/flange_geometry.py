@@ -1,3 +1,4 @@
+# Exercised by tests/test_safety.py, tests/test_safety_geometry.py
 """The collision geometry the safety filter keeps in the workspace, as points: what the flange
 carries (in the TCP frame) and the two wrist links next to it (each in its own frame).
 

@@ -1,3 +1,4 @@
+# Exercised by tests/test_safety.py, tests/test_safety_geometry.py
 """`SafetyLimits`: what the safety filter lets reach a robot (speeds, the workspace box, its margin,
 the deadman), checked when built (`InvalidSafetyLimits`), and the real-number tests the filter
 shares. Metres, seconds, radians; the box is in the base frame, the table top at z = 0.

@@ -1,3 +1,4 @@
+# Exercised by tests/test_sim_robot.py, tests/test_expert.py
 """`SimRobot`: the `Robot` protocol on the in-process MuJoCo scene, twists -> joints by mink IK.
 
 One `command(twist_base, gripper)` advances one control period T = 1 / control_rate_hz of physics

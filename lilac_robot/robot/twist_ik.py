@@ -1,3 +1,4 @@
+# Exercised by tests/test_sim_robot.py, tests/test_teleop_step_ik.py
 """`TwistIK`: differential inverse kinematics of the FR3 arm for `SimRobot` and the expert's labels.
 
 The arm follows a commanded configuration q_ref. Each period the

@@ -1,3 +1,4 @@
+# Exercised by tests/test_safety.py
 """`WorkspaceGuard`: step 3 of `robot/safety.py` -- the twist that keeps the flange-carried geometry
 inside the shrunk workspace box over the next control period and the wrist links above its floor
 (the maths is the "Workspace" paragraph of `robot/safety.py`'s docstring).

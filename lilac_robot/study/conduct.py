@@ -1,3 +1,4 @@
+# Exercised by tests/integration/test_study_franka.py
 """Walk one participant through the protocol, resuming at the first unfinished step.
 
 The same walk serves people (`study.proctor.ConsoleConductor`: the browser console, a proctor at

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_simulated.py
 """The study's Fig. 4 (as the paper lays it out), drawn with matplotlib's Agg backend.
 
 Left column, one panel each: success rate, time (s) and input jerk per condition; a bar is the

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py, tests/test_study_simulated.py
 """What a study reads from one episode's session log: how it ended and what the participant did.
 
 Every figure is computed from the log alone, the same way for people and simulated participants:

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py
 """The order in which a participant meets the conditions: a balanced Latin square, or seeded at random.
 
 Balanced Latin square (Williams 1949). For k conditions numbered 0..k-1 the first row is

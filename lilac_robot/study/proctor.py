@@ -1,3 +1,4 @@
+# Exercised by tests/integration/test_study_franka.py
 """A study run by a proctor on the browser console (`lilac study run`): the Study panel and its conductor.
 
 The console (`console.app.ConsoleApp`) serves the page the participant drives: scene, control

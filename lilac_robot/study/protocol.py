@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py, tests/test_study_simulated.py
 """A study protocol: a TOML file stating the within-subjects design a study runs.
 
     [study]

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py, tests/test_study_simulated.py
 """The questionnaire a participant fills in after each condition: its items, scales and scores.
 
 Scales (`Item.scale`):

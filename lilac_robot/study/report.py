@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_simulated.py
 """`lilac study report`: a study's results as a folder (written whole through `folders.atomic_directory`).
 
     DIR/

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_simulated.py
 """A study's results from its records: every trial and answer as rows, per-participant values, statistics.
 
 Rows. `trial_rows`: one per recorded trial (participant, position, condition, task, scene, trial

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py
 """What one participant does, in order: per condition, practice, then the scored trials, then the questionnaire.
 
     for each condition, in the participant's order (`order.condition_order`):

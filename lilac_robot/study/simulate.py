@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py, tests/test_study_simulated.py
 """Simulated participants: the protocol run end to end with simulated users (`lilac study simulate`).
 
 Participant `sim-NN` (enrolment index i = NN - 1) is the simulated user

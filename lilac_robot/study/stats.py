@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_design.py
 """Paired statistics for a within-subjects study with few participants.
 
 Data: one value per participant and condition (n participants x k conditions, complete cases

@@ -1,3 +1,4 @@
+# Exercised by tests/test_study_simulated.py
 """`lilac study status`: who has finished and what is left, from the records alone.
 
     participants_done     ids of participants with every step recorded

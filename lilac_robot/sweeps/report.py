@@ -1,3 +1,4 @@
+# Exercised by tests/test_sweep.py
 """The outputs of `lilac sweep`: one table (sweep.json, sweep.md) and one plot per swept axis.
 
 sweep.json: `{"spec": {...}, "swept_axes": [...], "rows": [...]}`, one row per grid point with its

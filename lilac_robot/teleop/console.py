@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_human.py, tests/test_session_stop.py
 """The terminal language console: a reader thread and a queue, so typing never stalls the loop.
 
 A daemon thread reads lines from a stream (the bytes of stdin by default; bytes that are not

@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_parts.py
 """What the person sees: the control space as two arrows at the gripper, and the language status.
 
 Each basis row i (the twist full deflection z_i = 1 gives: linear v_i in m/s, angular w_i in

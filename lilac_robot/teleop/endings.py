@@ -1,3 +1,4 @@
+# Exercised by tests/test_session_task.py
 """Checks that end a session early: the task's own success/failure verdict and a time limit.
 
 Each check is an `until(observation) -> reason | None` for `run_session`: it returns a one-line

@@ -1,3 +1,4 @@
+# Exercised by tests/test_session.py, tests/test_session_lilac.py
 """Build what a session needs from names and paths: controllers from runs, robots from options.
 
 Shared by `lilac teleop`, `lilac replay`, `lilac record` and `lilac bench teleop`, so a logged

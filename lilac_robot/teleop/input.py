@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_gamepad.py, tests/test_teleop_human.py
 """The input-source contract and the scripted device.
 
 An `InputSource` is polled once per control step with what the robot looks like now and the

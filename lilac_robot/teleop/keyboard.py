@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_human.py
 """The keyboard as a stick-and-buttons device, through a small pygame window that has the focus.
 
 Arrows or WASD drive z (right/left = +/- z_0, up/down = +/- z_1; opposite keys cancel), full

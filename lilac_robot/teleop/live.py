@@ -1,3 +1,4 @@
+# Exercised by tests/test_session.py, tests/test_session_lilac.py
 """A person's session, assembled: controller, device + console, robot, log, viewer and video.
 
 Everything that can fail on bad input (unknown controller, run without that model, missing

@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_cli.py, tests/test_console_browser.py
 """Session logs: append-only JSON lines, one record per control step, flushed as they happen.
 
 A log is a text file of JSON objects, one per line:

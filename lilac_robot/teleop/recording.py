@@ -1,3 +1,4 @@
+# Exercised by tests/test_teleop_takeover.py
 """Turn the steps of a teleoperated session into a dataset `Episode` (demonstration recording).
 
 Row t of the episode is the observation before step t's command, with that command's gripper

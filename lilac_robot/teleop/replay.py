@@ -1,3 +1,4 @@
+# Exercised by tests/test_console_browser.py, tests/test_session.py
 """Re-run a logged session in simulation and check that it reproduces the same commands exactly.
 
 The log's header names the controller, run, task, seed, control rate, safety limits and speeds;

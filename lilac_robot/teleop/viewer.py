@@ -1,3 +1,4 @@
+# Exercised by tests/test_session.py, tests/test_session_lilac.py
 """The MuJoCo passive viewer during a session: arrows of the control space and the status text.
 
 `SessionViewer.update(...)` is called once per control step from the session loop's `on_step`:

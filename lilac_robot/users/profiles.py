@@ -1,3 +1,4 @@
+# Exercised by tests/test_users_simulated.py
 """Who the simulated users are: the decision rules all of them share, and their imperfections.
 
 `DecisionRules` are the thresholds of the decision rules (see `users.simulated`); they are the same

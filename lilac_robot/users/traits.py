@@ -1,3 +1,4 @@
+# Exercised by tests/test_users_simulated.py
 """What each method lets a person do (`METHOD_TRAITS`), and where a simulated user's wanted motion
 comes from (`Planner`): the interface the simulated user adapts to, the same decision rules for all.
 """

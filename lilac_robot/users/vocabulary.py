@@ -1,3 +1,4 @@
+# Exercised by tests/test_users_decisions.py, tests/test_users_simulated.py
 """The evaluation vocabulary: what simulated users say, kept apart from the training annotations.
 
 File format (JSON object), e.g. `lilac_robot/users/vocabulary.json`:

@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_scene.py, tests/test_kinematics.py
 """The Franka FR3 arm facts the simulation and the analytic kinematics share (one place each).
 
 Lengths in metres, angles in radians. Imports nothing heavier than numpy, so `robot.kinematics`

@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_scene.py, tests/test_expert.py
 """Grasp assist: a weld that holds an object the two fingers are already squeezing.
 
 Friction alone holds light objects in the simulated hand, but contact-rich grasps (a thin bowl rim,

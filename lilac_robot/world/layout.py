@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_scene.py
 """Seeded object placements: the documented ranges, and the `nominal` / `shifted` conditions.
 
 A layout gives each placed object a footprint centre (x, y) on the table (base frame, m) and a

@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_tasks.py
 """The marbles settled in the cup, simulated once per process and shared by every episode's set-up."""
 
 from __future__ import annotations

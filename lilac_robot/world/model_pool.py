@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_bench.py, tests/test_world_render.py
 """The pool of scene models: each World gets a model no other World holds, reused once released."""
 
 from __future__ import annotations

@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_scene.py, tests/test_world_tasks.py
 """The task objects: names, real-world sizes and masses, and their MuJoCo geometry.
 
 Every object is a free body built from primitive geoms (boxes, capsules, cylinders, spheres) so

@@ -1,3 +1,4 @@
+# Exercised by tests/test_kinematics.py, tests/test_safety_geometry.py
 """Rotation maths on unit quaternions (w, x, y, z): the one module the package does it in.
 
 Per-control-step helpers are thin wrappers over MuJoCo's C quaternion routines (`mju_*`): a call

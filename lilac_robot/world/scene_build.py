@@ -1,3 +1,4 @@
+# Exercised by tests/test_world_bench.py, tests/test_world_scene.py
 """Building the tabletop scene's MuJoCo model: FR3 arm with the Franka Hand on a white table, the task objects, marbles.
 
 Composition. The FR3 MJCF and meshes are loaded at run time from the installed franky-sim

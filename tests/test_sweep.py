@@ -102,6 +102,8 @@ def test_the_pipeline_generates_trains_and_evaluates_each_cell_once(tmp_path: Pa
         assert cell["run"] == str(run.relative_to(out)) and 0.0 <= cell["success_rate"] <= 1.0
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert [r["cell"] for r in rows if r["methods"] == "endeff"] == ["endeff_nominal_oracle"] * 2
+    assert [r["pipeline_s"] for r in rows if r["methods"] == "endeff"] == [None, None]  # no data, no training
+    assert all(r["pipeline_s"] > 0 for r in rows if r["methods"] == "lilac")
     assert main(["sweep", str(spec), "--out", str(out)]) == 0  # everything finished: nothing runs again
     assert "3 cells (4 grid points), 3 already finished" in capsys.readouterr().out
 
@@ -119,6 +121,13 @@ def test_aggregation_rounds_aggregate_with_the_lila_run_and_train_on_the_result(
     run = out / "runs" / "demos1_rounds1_seed0" / "lilac"
     assert json.loads((run / "config.json").read_text())["dataset"] == str(aggregated)
     assert (out / "cells" / "lilac_nominal_oracle_demos1_rounds1_seed0" / "cell.json").is_file()
+    # The scaling table's cost column: every stage this sweep built is timed, and a cell's pipeline
+    # time is generation + the LILA run aggregation rolled out + aggregation + its own training.
+    timings = json.loads((out / "timings.json").read_text())
+    stages = ["data/demos1_seed0", "runs/demos1_rounds0_seed0/lila", "data/demos1_seed0_rounds1", "runs/demos1_rounds1_seed0/lilac"]
+    assert sorted(timings) == sorted(stages) and all(timings[s] > 0 for s in stages)
+    [row] = json.loads((out / "sweep.json").read_text())["rows"]
+    assert row["pipeline_s"] == pytest.approx(sum(timings[s] for s in stages), abs=0.15)
 
 
 @pytest.mark.parametrize(("spec", "message"), [

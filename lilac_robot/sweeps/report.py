@@ -4,7 +4,9 @@
 sweep.json: `{"spec": {...}, "swept_axes": [...], "rows": [...]}`, one row per grid point with its
 axis values (`demos_per_task`, `aggregation_rounds`, `seeds`, `methods`, `conditions`, `users`),
 the `cell` that ran it and that cell's `success_rate`, `success_ci` (95 % Wilson), `time_s`,
-`corrections` and `input_jerk` (definitions in `evaluation.metrics`), pooled over the SPEC's tasks.
+`corrections` and `input_jerk` (definitions in `evaluation.metrics`), pooled over the SPEC's tasks,
+and `pipeline_s`: the wall seconds this sweep spent generating, aggregating and training what the
+cell's run needs (`SweepRunner.pipeline_seconds`; shared stages count in every cell using them).
 
 sweep_<axis>.png: success rate (mean over the other axes' values) against the axis' values, one
 line per method (a single line when the axis is the method itself).
@@ -26,13 +28,14 @@ def _number(value: float | None, digits: int) -> str:
 
 
 def _markdown(spec: SweepSpec, rows: Sequence[dict[str, Any]]) -> str:
-    header = [*AXES, "success", "95% CI", "time s", "corrections", "input jerk"]
+    header = [*AXES, "success", "95% CI", "time s", "corrections", "input jerk", "pipeline s"]
     lines = [f"# Sweep: {len(rows)} grid points over {', '.join(spec.tasks)}, {spec.episodes} episodes per task and cell", "",
              "| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
     for row in rows:
         low, high = row["success_ci"]
         values = [str(row[axis]) for axis in AXES] + [f"{row['success_rate']:.2f}", f"{low:.2f}-{high:.2f}", _number(row["time_s"], 1),
-                                                      _number(row["corrections"], 2), _number(row["input_jerk"], 1)]
+                                                      _number(row["corrections"], 2), _number(row["input_jerk"], 1),
+                                                      _number(row.get("pipeline_s"), 0)]
         lines.append("| " + " | ".join(values) + " |")
     plots = [f"![success against {axis}](sweep_{axis}.png)" for axis in spec.swept_axes()]
     return "\n".join(lines + ([""] + plots if plots else [])) + "\n"

@@ -6,6 +6,7 @@
       data/demos<D>_seed<S>/           a generated dataset, shared by every cell that uses it
       runs/demos<D>_rounds<R>_seed<S>/<method>/   a trained run, shared likewise
       cells/<cell key>/                eval/ (the `lilac eval` folder) and cell.json, the completion marker
+      timings.json                     wall seconds of every generation, aggregation and training stage
       sweep.json, sweep.md, sweep_<axis>.png     the table and one plot per swept axis (`sweep_report`)
 
 Every stage's folder appears only when complete: it is built under a hidden temporary sibling and
@@ -42,6 +43,7 @@ SPEC_FILE: Final[str] = "sweep.toml"
 SWEEP_KIND: Final[str] = "sweep"
 CELL_KIND: Final[str] = "sweep-cell"
 CELL_MARKER: Final[str] = "cell.json"
+TIMINGS_FILE: Final[str] = "timings.json"
 
 
 def _fresh(target: Path) -> Path:
@@ -60,6 +62,7 @@ class SweepRunner:
         self.spec, self.spec_text, self.out = spec, spec_text, Path(out)
         self.executor, self.workers, self.address, self.log = executor, workers, address, log
         self._lock: int | None = None
+        self._timings: dict[str, float] = {}
 
     # -- the output folder ---------------------------------------------------------------------
     def open_folder(self) -> None:
@@ -80,6 +83,8 @@ class SweepRunner:
         except BlockingIOError:
             os.close(self._lock)
             raise UserInputError(f"another lilac sweep is running in {self.out}; wait for it to finish") from None
+        timings = self.out / TIMINGS_FILE
+        self._timings = json.loads(timings.read_text(encoding="utf-8")) if timings.is_file() else {}
         # Hidden temporaries of stages (ours: only a sweep writes here, and we hold the lock).
         for folder in (self.out / "cells", self.out / "data", *(self.out / "runs").glob("*"), self.out / "runs"):
             for leftover in folder.glob(".*") if folder.is_dir() else ():
@@ -87,6 +92,26 @@ class SweepRunner:
                     shutil.rmtree(leftover, ignore_errors=True)
 
     # -- stages ----------------------------------------------------------------------------------
+    def _finish_stage(self, partial: Path, target: Path, started: float) -> None:
+        """Rename a built stage into place and record its wall time (s) in DIR/timings.json."""
+        partial.rename(target)
+        self._timings[str(target.relative_to(self.out))] = round(time.perf_counter() - started, 1)
+        write_json_atomic(self.out / TIMINGS_FILE, self._timings)
+
+    def pipeline_seconds(self, cell: Cell) -> float | None:
+        """Wall seconds to build what `cell`'s run needs: generation, aggregation (with the LILA run it
+        rolls out) and the cell's own training; None for a method without a run, or when a stage was
+        built by something other than this sweep (no timing recorded)."""
+        if cell.method not in MODEL_METHODS:
+            return None
+        demos, rounds, seed = int(cell.demos_per_task or 0), int(cell.aggregation_rounds or 0), int(cell.seed or 0)
+        stages = [f"data/demos{demos}_seed{seed}", f"runs/demos{demos}_rounds{rounds}_seed{seed}/{cell.method}"]
+        if rounds:
+            stages += [f"data/demos{demos}_seed{seed}_rounds{rounds}", f"runs/demos{demos}_rounds0_seed{seed}/lila"]
+        needed = set(stages)
+        known = [self._timings[stage] for stage in needed if stage in self._timings]
+        return round(sum(known), 1) if len(known) == len(needed) else None
+
     def _dataset(self, demos: int, seed: int) -> Path:
         target = self.out / "data" / f"demos{demos}_seed{seed}"
         if target.is_dir():
@@ -98,9 +123,9 @@ class SweepRunner:
         generate.setdefault("corrections_per_intent", 2 * demos)
         plan = GenerationPlan(tasks=self.spec.tasks, demos_per_task=demos, seed=seed, **generate)
         self.log(f"generating {target.relative_to(self.out)}")
-        partial = _fresh(target)
+        started, partial = time.perf_counter(), _fresh(target)
         generate_dataset(plan, partial, workers=self.workers or None, progress=False)
-        partial.rename(target)
+        self._finish_stage(partial, target, started)
         return target
 
     def _aggregated(self, dataset: Path, rounds: int, seed: int) -> Path:
@@ -118,9 +143,9 @@ class SweepRunner:
         base = self._trained(dataset, "lila", self.out / "runs" / f"demos{demos}_rounds0_seed{seed}" / "lila", seed)
         plan = AggregationPlan(rounds=rounds, tasks=self.spec.tasks, seed=seed, **self.spec.aggregate)
         self.log(f"aggregating {target.relative_to(self.out)}")
-        partial = _fresh(target)
+        started, partial = time.perf_counter(), _fresh(target)
         aggregate_dataset(dataset, base, plan, partial, workers=self.workers or None, progress=False)
-        partial.rename(target)
+        self._finish_stage(partial, target, started)
         return target
 
     def _trained(self, dataset: Path, method: str, target: Path, seed: int) -> Path:
@@ -132,9 +157,9 @@ class SweepRunner:
 
         config = TrainConfig(model=method, seed=seed, **self.spec.train)
         self.log(f"training {target.relative_to(self.out)}")
-        partial = _fresh(target)
+        started, partial = time.perf_counter(), _fresh(target)
         train(read_episodes(dataset), config, partial, dataset_name=str(dataset), progress=False, inputs=[dataset])
-        partial.rename(target)
+        self._finish_stage(partial, target, started)
         return target
 
     def _run(self, dataset: Path, cell: Cell) -> Path:
@@ -207,5 +232,6 @@ class SweepRunner:
                 self.log(f"cell {number}/{len(cells)} {cell.key}: success {records[cell.key]['success_rate']:.2f}"
                          + (" (finished before, reused)" if was_done else ""))
         rows = [point | {"cell": SweepSpec.cell_of(point).key} | {k: records[SweepSpec.cell_of(point).key][k]
-                for k in ("success_rate", "success_ci", "time_s", "corrections", "input_jerk")} for point in points]
+                for k in ("success_rate", "success_ci", "time_s", "corrections", "input_jerk")}
+                | {"pipeline_s": self.pipeline_seconds(SweepSpec.cell_of(point))} for point in points]
         return write_report(self.out, self.spec, rows)

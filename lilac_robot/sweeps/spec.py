@@ -1,4 +1,4 @@
-# Exercised by tests/test_ray_executor.py
+# Exercised by tests/test_sweep.py, tests/test_ray_executor.py
 """The SPEC of `lilac sweep`: a TOML file naming a grid of generate -> [aggregate] -> train -> evaluate cells.
 
     [sweep]

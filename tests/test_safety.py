@@ -205,7 +205,7 @@ def test_safe_commands_pass_unchanged(linear: np.ndarray, angular: np.ndarray, g
     safety.command(np.concatenate([linear, angular]), gripper)
     np.testing.assert_array_equal(robot.received[-1][0], np.concatenate([linear, angular]))
     assert robot.received[-1][1] == gripper
-    assert safety.counters.as_dict() == {"commands": 1, "rejected": 0, "speed_clipped": 0, "workspace_clipped": 0, "deadman_stops": 0}
+    assert safety.counters.as_dict() == {"commands": 1, "rejected": 0, "speed_clipped": 0, "workspace_clipped": 0, "deadman_stops": 0, "joint_limit_clipped": 0}
 
 
 @settings(max_examples=100, deadline=None)

@@ -94,3 +94,17 @@ class Robot(Protocol):
     def close(self) -> None:
         """Stop the robot and release the backend's resources; safe to call twice."""
         ...
+
+
+@runtime_checkable
+class JointVelocityRobot(Robot, Protocol):
+    """A `Robot` that also takes joint velocities (LILA's action space).
+
+    `command_joint_velocity(joint_velocities, gripper)` asks for the 7 joint rates (rad/s) to be
+    held until the next command, with the gripper open (0) or closed (1); timing as `command`.
+    Like twists, they reach a backend only through `SafetyFilter.command_joint_velocity`.
+    """
+
+    def command_joint_velocity(self, joint_velocities: np.ndarray, gripper: float) -> None:
+        """Hold `joint_velocities` (7,) rad/s until the next command; set the gripper open (0) / closed (1)."""
+        ...

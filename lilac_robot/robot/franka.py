@@ -11,6 +11,8 @@ with Cartesian velocity motions:
   between the fingertips: `kinematics.FLANGE_TO_TCP`), linear part in m/s, angular part in rad/s,
   both in the base frame; if the end effector configured in Desk is another frame, the motion's
   `ee_frame` re-targets the twist to the TCP.
+* `command_joint_velocity(q_dot, gripper)` sends `JointVelocityMotion(q_dot)` the same way (held
+  `HOLD_PERIODS` periods, then braking): LILA's action space.
 * The gripper (franky's `Gripper`) gets a command only when the requested state changes
   (gripper >= 0.5 means closed): closing is a grasp (width 0, any final width counts as grasped),
   opening is a move to the hand's maximum width; both are asynchronous, never blocking the loop.
@@ -210,6 +212,17 @@ class FrankaRobot:
             self._robot.move(motion, asynchronous=True)
         self._command_gripper(gripper_closed(gripper))
 
+    def command_joint_velocity(self, joint_velocities: np.ndarray, gripper: float) -> None:
+        """Hold joint velocities (7,) rad/s for the next period (franky's `JointVelocityMotion`, held
+        `HOLD_PERIODS` periods, then braking, as twists are); gripper 0 open, 1 closed."""
+        import franky
+
+        motion = franky.JointVelocityMotion(np.asarray(joint_velocities, dtype=float).reshape(ARM_DOF), duration=franky.Duration(self._hold_ms),
+                                            relative_dynamics_factor=self._relative_dynamics_factor)
+        with self._robot_faults("moving"):
+            self._robot.move(motion, asynchronous=True)
+        self._command_gripper(gripper_closed(gripper))
+
     def _velocity_motion(self, twist_base: np.ndarray) -> Any:
         """A motion holding the TCP twist (6,) for `HOLD_PERIODS` control periods, then braking."""
         import franky
@@ -286,8 +299,11 @@ class FrankaRobot:
         with contextlib.suppress(*_franky_errors()):
             if not self._robot.is_in_control:
                 return
-            if self._robot.current_control_signal_type == franky.ControlSignalType.CartesianVelocities:
+            signal = self._robot.current_control_signal_type
+            if signal == franky.ControlSignalType.CartesianVelocities:
                 self._robot.move(self._velocity_motion(np.zeros(TWIST_DIM)), asynchronous=True)
+            elif signal == franky.ControlSignalType.JointVelocities:
+                self._robot.move(franky.JointVelocityMotion(np.zeros(ARM_DOF), duration=franky.Duration(self._hold_ms)), asynchronous=True)
             else:
                 self._robot.stop()
             self._robot.join_motion(timeout=STOP_TIMEOUT_S)

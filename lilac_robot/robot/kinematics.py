@@ -38,6 +38,8 @@ HAND_YAW_ON_FLANGE_RAD: Final[float] = -np.pi / 4
 JOINT_LOWER_LIMITS_RAD: Final[np.ndarray] = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
 JOINT_UPPER_LIMITS_RAD: Final[np.ndarray] = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
 """FR3 joint position limits (rad), as published by Franka (and in franky-sim's MJCF)."""
+JOINT_SPEED_LIMITS_RAD_S: Final[np.ndarray] = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
+"""FR3 maximum joint velocities (Franka's datasheet), rad/s."""
 
 
 def _modified_dh_transforms(theta: np.ndarray, a: np.ndarray, d: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -110,3 +112,27 @@ def flange_pose(joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def tcp_pose(joint_positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """TCP (between the fingertips) position (..., 3) m and orientation (..., 4) (w, x, y, z), base frame."""
     return _pose_from_transform(tcp_transform(joint_positions))
+
+
+def tcp_jacobian(joint_positions: np.ndarray) -> np.ndarray:
+    """Geometric Jacobian J(q) (..., 6, 7) of the TCP in the base frame: [v; w] = J(q) q_dot.
+
+    Joint i turns about z_i, the z axis of link i's modified-DH frame, through that frame's origin
+    o_i, so column i is [z_i x (p_tcp - o_i); z_i] (m/rad and 1 for v in m/s, w in rad/s).
+    """
+    links = link_transforms(joint_positions)
+    tcp = links[..., -1, :, :] @ FLANGE_TO_TCP
+    axes = links[..., :ARM_DOF, :3, 2]
+    origins = links[..., :ARM_DOF, :3, 3]
+    linear = np.cross(axes, tcp[..., None, :3, 3] - origins)
+    return np.concatenate([linear, axes], axis=-1).swapaxes(-1, -2)
+
+
+def twist_view(joint_positions: np.ndarray, joint_basis: np.ndarray) -> np.ndarray:
+    """J(q) B^T (..., 6, k): the TCP twist (m/s, rad/s, base frame) each of a joint-space control
+    space's k axes produces at q, for joint velocities q_dot = B^T z with basis B (k, 7), so the
+    twist is J(q) B^T z. For users and displays: what a joystick axis does to the hand right now."""
+    basis = np.asarray(joint_basis, dtype=float)
+    if basis.ndim != 2 or basis.shape[1] != ARM_DOF:
+        raise ValueError(f"a joint-space basis must have shape (k, {ARM_DOF}), got {basis.shape}")
+    return tcp_jacobian(joint_positions) @ basis.T

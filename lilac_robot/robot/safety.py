@@ -37,6 +37,12 @@ bisection (1/128 resolution) that does; without rotation v = 0 always fits. The 
 the servos' overshoot past a commanded stop, measured on the simulated arm in
 `tests/test_safety_geometry.py` (under 3 mm at 10 Hz while rolling at the full rate).
 
+Joint velocities. `command_joint_velocity(q_dot, gripper)` is the same filter for a backend that
+takes joint velocities (`base.JointVelocityRobot`; LILA's action space): malformed input is
+rejected as in 1., and `joint_guard.JointVelocityGuard` scales q_dot by the largest factor that
+keeps the joint speeds and the joint range, and the Cartesian speed and workspace box of the TCP
+twist J(q) q_dot the motion makes, within the limits (its docstring states the maths).
+
 A deadman stops the robot when no command arrives for `command_timeout_s`: for `realtime`
 backends a watchdog thread commands zero velocity (gripper unchanged) once the last command is
 older than that; `check_deadman()` performs one such check against the injectable clock. The
@@ -58,9 +64,10 @@ from typing import Callable
 import numpy as np
 
 from lilac_robot.errors import RobotFault
-from lilac_robot.robot.base import ARM_DOF, GRIPPER_CLOSED, GRIPPER_OPEN, TWIST_DIM, Observation, Robot
+from lilac_robot.robot.base import ARM_DOF, GRIPPER_CLOSED, GRIPPER_OPEN, TWIST_DIM, JointVelocityRobot, Observation, Robot
 from lilac_robot.robot.flange_geometry import WRIST_LINKS
-from lilac_robot.robot.kinematics import FLANGE_TO_TCP, link_transforms
+from lilac_robot.robot.joint_guard import JointVelocityGuard
+from lilac_robot.robot.kinematics import FLANGE_TO_TCP, link_transforms, tcp_jacobian
 from lilac_robot.robot.safety_limits import SafetyLimits, as_real_vector
 from lilac_robot.robot.workspace_guard import WorkspaceGuard
 
@@ -77,6 +84,7 @@ class SafetyCounters:
     speed_clipped: int = 0
     workspace_clipped: int = 0
     deadman_stops: int = 0
+    joint_limit_clipped: int = 0
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
@@ -93,6 +101,17 @@ def _validated(twist_base: object, gripper: object) -> tuple[np.ndarray, float] 
     if gripper_value is None or not GRIPPER_OPEN <= gripper_value <= GRIPPER_CLOSED:  # NaN fails this too
         return f"the gripper must be a number in [0, 1] (0 open, 1 closed), got {_short_repr(gripper)}"
     return twist, gripper_value
+
+
+def _validated_joint_velocities(joint_velocities: object, gripper: object) -> tuple[np.ndarray, float] | str:
+    """(joint velocities (7,) float64, gripper float) if the command may reach the robot, else the reason it may not."""
+    q_dot = as_real_vector(joint_velocities, ARM_DOF)
+    if q_dot is None:
+        return f"the joint velocities must be {ARM_DOF} real numbers (rad/s), got {_short_repr(joint_velocities)}"
+    if not np.isfinite(q_dot).all():
+        return f"the joint velocities have NaN or infinite entries: {q_dot.tolist()}"
+    validated = _validated(np.zeros(TWIST_DIM), gripper)
+    return validated if isinstance(validated, str) else (q_dot, validated[1])
 
 
 def _as_gripper_value(gripper: object) -> float | None:
@@ -137,6 +156,7 @@ class SafetyFilter:
         self._robot = robot
         self.limits = limits if limits is not None else SafetyLimits()
         self._workspace = WorkspaceGuard(self.limits)
+        self._joint_guard = JointVelocityGuard(self.limits, self._workspace)
         self._clock = clock
         self._lock = threading.RLock()
         self._counters = SafetyCounters()
@@ -203,6 +223,42 @@ class SafetyFilter:
                     twist, safe_gripper = validated
                     safe_twist = self._limit(twist)
                 self._forward(safe_twist, safe_gripper)
+            except BaseException:
+                self._stop_after_failure()
+                raise
+            self._last_command_time_s = self._clock()
+            self._stopped_by_deadman = False
+
+    def command_joint_velocity(self, joint_velocities: object, gripper: object) -> None:
+        """Filter a joint-velocity command (7,) rad/s held for one period (LILA's action space) and
+        forward it to the backend's `command_joint_velocity` (a `JointVelocityRobot`).
+
+        Malformed input (not 7 finite real numbers, or a bad gripper) becomes zero velocity with
+        the gripper unchanged and one logged error; a valid command is scaled by
+        `joint_guard.JointVelocityGuard` (joint speed, joint range, the Cartesian speed of the
+        motion it makes and the workspace box). Failures stop the robot as `command` does.
+        """
+        if not isinstance(self._robot, JointVelocityRobot):
+            raise TypeError(f"{type(self._robot).__name__} takes no joint-velocity commands (it has no command_joint_velocity)")
+        with self._lock:
+            self._counters.commands += 1
+            try:
+                validated = _validated_joint_velocities(joint_velocities, gripper)
+                if isinstance(validated, str):
+                    self._counters.rejected += 1
+                    logger.error("rejected a joint-velocity command (%s); commanding zero velocity, gripper unchanged", validated)
+                    safe, safe_gripper, twist = np.zeros(ARM_DOF), self._gripper, np.zeros(TWIST_DIM)
+                else:
+                    requested, safe_gripper = validated
+                    configurations = _joint_configurations(self._robot.observe())
+                    result = self._joint_guard.limit(configurations, requested, 1.0 / self._robot.control_rate_hz)
+                    self._counters.speed_clipped += result.speed_clipped
+                    self._counters.joint_limit_clipped += result.joint_limit_clipped
+                    self._counters.workspace_clipped += result.workspace_clipped
+                    safe = result.joint_velocities
+                    twist = tcp_jacobian(configurations[0]) @ safe
+                self._robot.command_joint_velocity(safe, safe_gripper)
+                self.last_twist_base, self._gripper = twist, safe_gripper
             except BaseException:
                 self._stop_after_failure()
                 raise

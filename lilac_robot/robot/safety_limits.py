@@ -1,6 +1,6 @@
 # Exercised by tests/test_safety.py, tests/test_safety_geometry.py
 """`SafetyLimits`: what the safety filter lets reach a robot (speeds, the workspace box, its margin,
-the deadman), checked when built (`InvalidSafetyLimits`), and the real-number tests the filter
+the deadman, the joint speeds and range margin of joint-velocity commands), checked when built (`InvalidSafetyLimits`), and the real-number tests the filter
 shares. Metres, seconds, radians; the box is in the base frame, the table top at z = 0.
 """
 
@@ -40,6 +40,10 @@ class SafetyLimits:
         geometry_margin_m: how far inside the box the filter aims the geometry, m (>= 0): the
             arm's tracking overshoot past a commanded stop must stay below it.
         command_timeout_s: deadman; a command older than this stops the robot, s (> 0).
+        max_joint_speed_fraction: joint-velocity commands keep every joint below this fraction
+            (0, 1] of the FR3's datasheet speed (`kinematics.JOINT_SPEED_LIMITS_RAD_S`).
+        joint_limit_margin_rad: how far inside the FR3's joint range joint-velocity commands aim
+            the joints, rad (>= 0).
     """
 
     max_linear_speed: float = 0.25
@@ -48,6 +52,8 @@ class SafetyLimits:
     workspace_max_base: Vector3 = (0.90, 0.66, 0.91)
     geometry_margin_m: float = 0.003
     command_timeout_s: float = 0.5
+    max_joint_speed_fraction: float = 1.0
+    joint_limit_margin_rad: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("max_linear_speed", "max_angular_speed", "command_timeout_s"):
@@ -66,6 +72,12 @@ class SafetyLimits:
                 f"SafetyLimits.workspace_min_base {self.workspace_min_base} must be below workspace_max_base "
                 f"{self.workspace_max_base} on every axis"
             )
+        fraction = self.max_joint_speed_fraction
+        if not is_real_number(fraction) or not 0 < fraction <= 1:
+            raise InvalidSafetyLimits(f"SafetyLimits.max_joint_speed_fraction must be a number in (0, 1], got {fraction!r}")
+        joint_margin = self.joint_limit_margin_rad
+        if not is_real_number(joint_margin) or not 0 <= joint_margin < 0.1:
+            raise InvalidSafetyLimits(f"SafetyLimits.joint_limit_margin_rad must be a number of radians in [0, 0.1), got {joint_margin!r}")
         margin = self.geometry_margin_m
         if not is_real_number(margin) or not math.isfinite(margin) or margin < 0:
             raise InvalidSafetyLimits(f"SafetyLimits.geometry_margin_m must be a non-negative finite number of metres, got {margin!r}")

@@ -1,7 +1,8 @@
 # Exercised by tests/test_sim_robot.py, tests/test_expert.py
 """`SimRobot`: the `Robot` protocol on the in-process MuJoCo scene, twists -> joints by mink IK.
 
-One `command(twist_base, gripper)` advances one control period T = 1 / control_rate_hz of physics
+One `command(twist_base, gripper)` (or `command_joint_velocity(q_dot, gripper)`, which moves the
+servo reference at q_dot directly, no IK) advances one control period T = 1 / control_rate_hz of physics
 (T / 0.002 s substeps; the rate must divide 500 Hz, e.g. 10, 20, 25, 50 or 100 Hz).
 
 Differential IK: `robot/twist_ik.py` (`TwistIK`) turns the held twist into the servo reference's
@@ -22,7 +23,7 @@ import numpy as np
 
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import TASK_IDS
-from lilac_robot.robot.base import TWIST_DIM, Observation
+from lilac_robot.robot.base import ARM_DOF, TWIST_DIM, Observation
 from lilac_robot.robot.twist_ik import TwistIK
 from lilac_robot.world.objects import TRACKED_OBJECTS
 from lilac_robot.world.scene import World
@@ -54,6 +55,11 @@ def validate_twist(twist_base: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(twist)):
         raise UserInputError("a twist must be finite; got NaN or infinity")
     return twist
+
+
+def _validate_gripper(gripper: float) -> None:
+    if not np.isfinite(gripper) or not 0.0 <= gripper <= 1.0:
+        raise UserInputError(f"gripper must be a number in [0, 1] (0 open, 1 closed), got {gripper!r}")
 
 
 class SimRobot:
@@ -136,13 +142,30 @@ class SimRobot:
     def command(self, twist_base: np.ndarray, gripper: float) -> None:
         """Hold `twist_base` for one control period with the gripper open (0) or closed (1)."""
         twist = validate_twist(twist_base)
-        if not np.isfinite(gripper) or not 0.0 <= gripper <= 1.0:
-            raise UserInputError(f"gripper must be a number in [0, 1] (0 open, 1 closed), got {gripper!r}")
-        world = self.world
-        if np.max(np.abs(world.arm_joint_positions() - self._q_ref)) > RESYNC_ERROR_RAD:
-            self._q_ref = world.arm_joint_positions()
+        _validate_gripper(gripper)
+        self._resync_if_held_back()
+        self._advance(self.ik.joint_velocities(self._q_ref, twist), gripper)
+
+    def command_joint_velocity(self, joint_velocities: np.ndarray, gripper: float) -> None:
+        """Hold joint velocities (7,) rad/s for one control period: the servo reference moves on at
+        them (LILA's action space), the gripper open (0) or closed (1)."""
+        q_dot = np.asarray(joint_velocities, dtype=float)
+        if q_dot.shape != (ARM_DOF,) or not np.all(np.isfinite(q_dot)):
+            raise UserInputError(f"joint velocities must be {ARM_DOF} finite numbers (rad/s), got {joint_velocities!r}")
+        _validate_gripper(gripper)
+        self._resync_if_held_back()
+        self.ik.forget_residual()  # the IK's carried tracking residual means nothing once the reference moves without it
+        self._advance(q_dot, gripper)
+
+    def _resync_if_held_back(self) -> None:
+        """Restart the reference from the measured joints when contact holds the arm back (module docstring)."""
+        if np.max(np.abs(self.world.arm_joint_positions() - self._q_ref)) > RESYNC_ERROR_RAD:
+            self._q_ref = self.world.arm_joint_positions()
             self.ik.forget_residual()
-        q_dot = self.ik.joint_velocities(self._q_ref, twist)
+
+    def _advance(self, q_dot: np.ndarray, gripper: float) -> None:
+        """One control period with the reference moving at `q_dot` rad/s and the gripper at `gripper`."""
+        world = self.world
         self._gripper = float(gripper)
         world.set_gripper(self._gripper)
         world.set_arm_reference(self._q_ref, q_dot)

@@ -36,11 +36,10 @@ import mujoco
 import numpy as np
 
 from lilac_robot.robot.base import ARM_DOF
+from lilac_robot.robot.kinematics import JOINT_SPEED_LIMITS_RAD_S
 from lilac_robot.world.arm import HOME_JOINT_POSITIONS
 from lilac_robot.world.scene_build import ARM_JOINTS, TCP_SITE, build_arm_model
 
-JOINT_SPEED_LIMITS_RAD_S: Final[np.ndarray] = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
-"""FR3 maximum joint velocities (Franka's datasheet), rad/s."""
 POSTURE_COST: Final[float] = 1e-3
 # Per-period orientation errors (rad) are ~10x position errors (m) at the speeds used, so this
 # weight makes the QP give up orientation before position when both cannot be met.

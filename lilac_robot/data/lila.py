@@ -38,7 +38,7 @@ import numpy as np
 
 from lilac_robot.data.actions import canonical_quaternions, ee_delta_actions, joint_delta_actions
 from lilac_robot.data.episode import Episode, make_utterance
-from lilac_robot.data.lila_objects import estimate_objects, fallback_positions, object_trajectories, reference_positions, reject_outliers
+from lilac_robot.data.lila_objects import estimated_object_positions
 from lilac_robot.data.safe_pickle import load_restricted_pickle
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import TASK_IDS
@@ -181,17 +181,13 @@ def _marker_quality(demo: LilaDemo, detected_grasp: int | None, accepted_grasp: 
 def convert_lila(demos: Sequence[LilaDemo], object_names: tuple[str, ...] = TRACKED_OBJECTS) -> list[Episode]:
     """Episodes for raw demonstrations (objects missing from a demonstration take the import mean)."""
     poses = [tcp_pose(demo.states[:, :ARM_DOF]) for demo in demos]
-    estimates = [
-        estimate_objects(demo.task, position, quat, demo.gripper_closed) for demo, (position, quat) in zip(demos, poses, strict=True)
-    ]
-    references = reference_positions([demo.task for demo in demos], estimates)
+    estimates = estimated_object_positions(
+        [demo.task for demo in demos], [p for p, _ in poses], [q for _, q in poses], [demo.gripper_closed for demo in demos], object_names
+    )
     episodes = []
-    for demo, (position, quat), raw_estimate in zip(demos, poses, estimates, strict=True):
+    for demo, (position, quat), (object_positions, methods, raw_estimate, estimate) in zip(demos, poses, estimates, strict=True):
         quat = canonical_quaternions(quat)
         joint_positions = demo.states[:, :ARM_DOF]
-        estimate = reject_outliers(demo.task, raw_estimate, references)
-        fallback = fallback_positions(demo.task, references, object_names)
-        object_positions, methods = object_trajectories(demo.task, estimate, position, fallback, object_names)
         gripper_command = demo.gripper_closed.astype(float)
         episode = Episode(
             intent=demo.task,

@@ -24,6 +24,7 @@ object's height. docs/dataset-format.md reports the spread of the estimates over
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,3 +157,20 @@ def object_trajectories(
         if end < num_steps:  # released: it stays where the gripper opened
             positions[end:, index] = ee_position_base[end]
     return positions, methods
+
+
+def estimated_object_positions(
+    tasks: Sequence[str], ee_positions: Sequence[np.ndarray], ee_quats: Sequence[np.ndarray], gripper_closed: Sequence[np.ndarray],
+    object_names: tuple[str, ...],
+) -> list[tuple[np.ndarray, dict[str, str], ObjectEstimate, ObjectEstimate]]:
+    """The whole estimation for a set of demonstrations (their tool paths, base frame, and gripper
+    states): per demonstration the (T, N, 3) object positions, how each was found, and the raw and
+    the accepted `ObjectEstimate` (outliers against the set's task medians dropped)."""
+    raw = [estimate_objects(task, p, q, c) for task, p, q, c in zip(tasks, ee_positions, ee_quats, gripper_closed, strict=True)]
+    references = reference_positions(list(tasks), raw)
+    results = []
+    for task, position, estimate in zip(tasks, ee_positions, raw, strict=True):
+        accepted = reject_outliers(task, estimate, references)
+        positions, methods = object_trajectories(task, accepted, position, fallback_positions(task, references, object_names), object_names)
+        results.append((positions, methods, estimate, accepted))
+    return results

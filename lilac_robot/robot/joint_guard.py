@@ -1,22 +1,25 @@
 """`JointVelocityGuard`: the joint-velocity command path of `robot/safety.py` (LILA's action space).
 
-A joint-velocity command q_dot (7,) rad/s, held for one control period T, is scaled by one factor
-s in [0, 1] (its direction in joint space kept), the largest that meets every limit at every
-configuration q_k the backend reports (the measured joints and the servo reference):
+A joint-velocity command q_dot (7,) rad/s, held for one control period T, must meet every limit
+at every configuration q_k the backend reports (the measured joints and the servo reference):
 
-1. joint speed: |s q_dot_i| <= f L_i, with L_i the FR3's datasheet limits
+1. joint speed: |q_dot_i| <= f L_i, with L_i the FR3's datasheet limits
    (`kinematics.JOINT_SPEED_LIMITS_RAD_S`) and f = `SafetyLimits.max_joint_speed_fraction`;
+   q_dot is scaled down as a whole (its direction kept) to meet it;
 2. joint range: joint i may close on its limit shrunk by the margin m_q
    (`SafetyLimits.joint_limit_margin_rad`) by at most c of the distance left, the rule of the
    workspace box (`workspace_guard.closing_fraction`, c = 1 - exp(-T / 0.1 s)):
-   c min(0, lo_i + m_q - q_i) <= s q_dot_i T <= c max(0, hi_i - m_q - q_i), so a joint inside the
+   c min(0, lo_i + m_q - q_i) <= q_dot_i T <= c max(0, hi_i - m_q - q_i), so a joint inside the
    shrunk range stays inside and one already outside may come back but not go further out;
-3. Cartesian speed: the TCP twist the motion makes, [v; w] = J(q_k) s q_dot
-   (`kinematics.tcp_jacobian`), keeps |v| <= max_linear_speed and |w| <= max_angular_speed;
-4. workspace: that twist must pass `WorkspaceGuard` unchanged at q_k (the hand, fingers and
-   link 7 kept in the shrunk box, the wrist above its floor, as for a twist command). When it
-   does not, s is lowered by bisection (1/128 of the factor left after steps 1-3); s = 0 always
-   passes, and every factor returned has passed all four checks.
+   each joint is clipped into its own interval (a joint at its limit stops there while the others
+   move on: scaling the whole command would freeze the arm whenever one joint pressed on a limit);
+3. Cartesian speed: the TCP twist the motion makes, [v; w] = J(q_k) q_dot
+   (`kinematics.tcp_jacobian`), keeps |v| <= max_linear_speed and |w| <= max_angular_speed; the
+   command is scaled by the largest factor s <= 1 that does;
+4. workspace: the scaled twist must pass `WorkspaceGuard` unchanged at q_k (the hand, fingers
+   and link 7 kept in the shrunk box, the wrist above its floor, as for a twist command). When it
+   does not, s is lowered by bisection (1/128 of the factor of step 3); s = 0 always passes, and
+   every command returned has passed all four checks (scaling keeps 1 and 2).
 """
 
 from __future__ import annotations
@@ -72,26 +75,25 @@ class JointVelocityGuard:
     def limit(self, configurations: np.ndarray, joint_velocities: np.ndarray, period_s: float) -> JointLimitResult:
         """The safe command for `joint_velocities` (7,) rad/s held `period_s` s from each of
         `configurations` (n, 7) rad (the measured joints first, then the servo reference)."""
-        q_dot = np.asarray(joint_velocities, dtype=float)
-        speed = _largest_factor(q_dot, -self._speed_limits, self._speed_limits)
+        requested = np.asarray(joint_velocities, dtype=float)
+        speed = _largest_factor(requested, -self._speed_limits, self._speed_limits)
         closing = closing_fraction(period_s)
-        joint_range = min(
-            _largest_factor(q_dot * period_s, closing * np.minimum(0.0, self._lower - q), closing * np.maximum(0.0, self._upper - q))
-            for q in configurations
-        )
+        q_dot = requested * speed
+        for q in configurations:
+            q_dot = np.clip(q_dot, closing * np.minimum(0.0, self._lower - q) / period_s, closing * np.maximum(0.0, self._upper - q) / period_s)
+        joint_range_clipped = not np.array_equal(q_dot, requested * speed)
         jacobians = tcp_jacobian(configurations)
         twists = jacobians @ q_dot
         cartesian = min(self._cartesian_speed_factor(twist) for twist in twists)
-        factor = min(speed, joint_range, cartesian)
         frames = link_transforms(configurations)
         tcp_poses = frames[:, -1] @ FLANGE_TO_TCP
         wrist_frames = frames[:, [link - 1 for link in WRIST_LINKS]]
-        inside = self._workspace_factor(tcp_poses, wrist_frames, twists, factor, period_s)
+        inside = self._workspace_factor(tcp_poses, wrist_frames, twists, cartesian, period_s)
         return JointLimitResult(
             joint_velocities=q_dot * inside,
             speed_clipped=min(speed, cartesian) < 1.0,
-            joint_limit_clipped=joint_range < 1.0,
-            workspace_clipped=inside < factor,
+            joint_limit_clipped=joint_range_clipped,
+            workspace_clipped=inside < cartesian,
         )
 
     def _cartesian_speed_factor(self, twist: np.ndarray) -> float:

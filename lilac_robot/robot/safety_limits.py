@@ -53,7 +53,7 @@ class SafetyLimits:
     geometry_margin_m: float = 0.003
     command_timeout_s: float = 0.5
     max_joint_speed_fraction: float = 1.0
-    joint_limit_margin_rad: float = 0.02
+    joint_limit_margin_rad: float = 0.005
 
     def __post_init__(self) -> None:
         for name in ("max_linear_speed", "max_angular_speed", "command_timeout_s"):

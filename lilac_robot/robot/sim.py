@@ -115,7 +115,7 @@ class SimRobot:
         if seed is not None and seed < 0:
             raise UserInputError(f"seed must be a non-negative integer, got {seed}")
         layout = self.world.layout
-        self.world.reset(layout.seed if seed is None else seed, layout.condition)
+        self.world.reset(layout.seed if seed is None else seed, layout.condition, layout.task)
         self._q_ref = self.world.arm_joint_positions()
         self.ik.forget_residual()
         self._gripper = 0.0

@@ -27,9 +27,18 @@ side and distance drawn per object) to test generalisation beyond the training d
 evaluation alike (the nominal layout of `FIXED_LAYOUT_SEED`), which a person puts back between
 trials only roughly: each seed moves every object by up to `FIXED_JITTER_M` in x and y and turns
 those with a yaw range by up to `FIXED_JITTER_YAW_DEG`.
-Under both conditions footprints (rotated rectangles, taken as their axis-aligned bounds) keep
+Under these conditions footprints (rotated rectangles, taken as their axis-aligned bounds) keep
 at least `MIN_GAP_M` apart and every centre stays within `MAX_REACH_M` of the base; draws that
 break either rule are redrawn from the same generator.
+
+`lila` is the twin of the public LILA demonstrations' workspace, one arrangement per task (LILA
+recorded each task in its own): `sample_layout(seed, "lila", task)` draws each of the task's
+objects uniformly within +-spread of its median over the imported demonstrations (`LILA_TWIN`;
+`data/lila_twin.py` derives both from the import and documents their error), raised to the
+height the demonstrations grasped it at (`Placement.z`; a stand fills the space below). Objects
+the task does not involve are parked on the floor behind the robot (`PARKING_SPOTS_M`), out of
+reach. `twin_layout(task, placements)` is the layout of one demonstration. Twin layouts are
+taken as the demonstrations give them: no gap or reach rule is applied.
 """
 
 from __future__ import annotations
@@ -45,8 +54,8 @@ import numpy as np
 
 from lilac_robot.world.objects import FOOTPRINT_HALF_M
 
-Condition = Literal["nominal", "shifted", "fixed"]
-CONDITIONS: Final[tuple[str, ...]] = ("nominal", "shifted", "fixed")
+Condition = Literal["nominal", "shifted", "fixed", "lila"]
+CONDITIONS: Final[tuple[str, ...]] = ("nominal", "shifted", "fixed", "lila")
 FIXED_LAYOUT_SEED: Final[int] = 0
 FIXED_JITTER_M: Final[float] = 0.01
 FIXED_JITTER_YAW_DEG: Final[float] = 3.0
@@ -71,20 +80,58 @@ MAX_DRAWS: Final[int] = 10_000
 
 @dataclass(frozen=True)
 class Placement:
-    """Footprint centre (x, y) in the base frame (m) and yaw about +z (rad)."""
+    """Footprint centre (x, y) in the base frame (m), yaw about +z (rad), and the height of the
+    object's bottom above the table top (m): 0 on the table, > 0 on a stand, `PARKED_Z_M` parked."""
 
     x: float
     y: float
     yaw: float
+    z: float = 0.0
 
 
 @dataclass(frozen=True)
 class Layout:
-    """One seeded scene arrangement (read-only: `sample_layout` hands the same one out again)."""
+    """One seeded scene arrangement (read-only: `sample_layout` hands the same one out again);
+    `task` is set for `lila` layouts, which differ per task."""
 
     seed: int
     condition: str
     placements: Mapping[str, Placement]
+    task: str | None = None
+
+
+PARKED_Z_M: Final[float] = -0.75
+"""The floor's top, m: where a twin layout parks the objects its task does not involve."""
+PARKING_SPOTS_M: Final[dict[str, tuple[float, float]]] = {
+    "banana": (-0.5, -0.6), "basket": (-0.5, -0.3), "pedestal": (-0.5, 0.0), "cup": (-0.5, 0.2), "mug": (-0.5, 0.4), "tray": (-0.9, 0.0),
+}
+"""Footprint centres (x, y), m, on the floor behind the table (which ends 0.15 m behind the base)."""
+
+# task -> object -> ((x m, y m, z m, yaw deg) median over the imported demonstrations, (x, y m, yaw deg) spread):
+# `data/lila_twin.py` (`twin_distribution`) computes them from `lilac data import-lila`; a test
+# checks these numbers against the import.
+LILA_TWIN: Final[dict[str, dict[str, tuple[tuple[float, float, float, float], tuple[float, float, float]]]]] = {
+    "pick-banana": {
+        "banana": ((0.495, 0.298, 0.215, -3.0), (0.003, 0.004, 4.3)),
+        "basket": ((0.599, 0.002, 0.199, 0.0), (0.013, 0.006, 0.0)),
+    },
+    "pick-cereal": {
+        "pedestal": ((0.592, -0.154, 0.233, 0.0), (0.005, 0.015, 0.0)),
+        "tray": ((0.27, -0.04, 0.0, 0.0), (0.007, 0.007, 0.0)),
+    },
+    "pick-fruit-basket": {
+        "basket": ((0.735, -0.175, 0.22, 111.8), (0.015, 0.008, 6.4)),
+        "tray": ((0.36, -0.268, 0.003, 0.0), (0.015, 0.006, 0.0)),
+    },
+    "pour-cereal": {
+        "cup": ((0.547, 0.158, 0.187, 0.0), (0.006, 0.005, 0.0)),
+        "pedestal": ((0.281, -0.183, 0.0, 0.0), (0.011, 0.007, 0.0)),
+    },
+    "pour-coffee": {
+        "cup": ((0.544, 0.159, 0.182, 0.0), (0.003, 0.003, 0.0)),
+        "mug": ((0.363, -0.321, 0.077, 0.0), (0.009, 0.008, 0.0)),
+    },
+}
 
 
 def _footprint_bounds(name: str, placement: Placement) -> tuple[float, float, float, float]:
@@ -125,8 +172,9 @@ def _valid(placements: dict[str, Placement]) -> bool:
 
 
 @functools.lru_cache(maxsize=1024)
-def sample_layout(seed: int, condition: str = "nominal") -> Layout:
-    """The layout `seed` determines under `condition` (one of `CONDITIONS`).
+def sample_layout(seed: int, condition: str = "nominal", task: str | None = None) -> Layout:
+    """The layout `seed` determines under `condition` (one of `CONDITIONS`); `lila` needs the
+    `task` (its arrangement differs per task), the other conditions ignore it.
 
     Cached: rejection sampling takes up to a few hundred draws (~1 ms), and an evaluation builds
     the same few scenes for every method.
@@ -137,6 +185,8 @@ def sample_layout(seed: int, condition: str = "nominal") -> Layout:
         raise ValueError(f"seed must be non-negative, got {seed}")
     if condition == "fixed":
         return _fixed_layout(seed)
+    if condition == "lila":
+        return _lila_layout(seed, task)
     rng = np.random.default_rng(seed)
     for _ in range(MAX_DRAWS):
         placements = {name: _draw(rng, name, condition) for name in PLACED_OBJECTS}
@@ -159,3 +209,24 @@ def _fixed_layout(seed: int) -> Layout:
         if _valid(placements):
             return Layout(seed=seed, condition="fixed", placements=MappingProxyType(placements))
     raise RuntimeError(f"no valid fixed layout for seed {seed} after {MAX_DRAWS} draws")
+
+
+def twin_layout(task: str, placements: Mapping[str, Placement], seed: int = 0) -> Layout:
+    """The `lila` layout with `placements` for the task's objects and every other object parked."""
+    unknown = set(placements) - set(PLACED_OBJECTS)
+    if unknown:
+        raise ValueError(f"unknown placed objects {sorted(unknown)}; valid: {', '.join(PLACED_OBJECTS)}")
+    full = {name: placements.get(name, Placement(*PARKING_SPOTS_M[name], 0.0, PARKED_Z_M)) for name in PLACED_OBJECTS}
+    return Layout(seed=seed, condition="lila", placements=MappingProxyType(full), task=task)
+
+
+def _lila_layout(seed: int, task: str | None) -> Layout:
+    """The twin arrangement of `task`, each object drawn within +-spread of its median (module docstring)."""
+    if task not in LILA_TWIN:
+        raise ValueError(f"the lila condition needs one of the tasks {', '.join(LILA_TWIN)}, got {task!r}")
+    rng = np.random.default_rng([seed, sorted(LILA_TWIN).index(task)])
+    placements = {}
+    for name, ((x, y, z, yaw_deg), (spread_x, spread_y, spread_yaw_deg)) in LILA_TWIN[task].items():
+        dx, dy, dyaw = rng.uniform(-1.0, 1.0, size=3) * (spread_x, spread_y, spread_yaw_deg)
+        placements[name] = Placement(x + float(dx), y + float(dy), math.radians(yaw_deg + float(dyaw)), z)
+    return twin_layout(task, placements, seed)

@@ -127,6 +127,19 @@ FOOTPRINT_HALF_M: Final[dict[str, tuple[float, float]]] = {
     "tray": (TRAY_SIZE_M[0] / 2, TRAY_SIZE_M[1] / 2),
 }
 
+STAND_OVERHANG_M: Final[float] = 0.02
+"""How far a stand (`scene_build.add_stands`) reaches beyond its object's footprint on each side, m."""
+
+
+def stand_half_extents_m(placed: str) -> tuple[float, float]:
+    """Half extents (m) along the placed object's own x and y of the stand under it: its footprint
+    (the pedestal's own, not the bowl's above it) plus `STAND_OVERHANG_M`."""
+    if placed == "pedestal":
+        return PEDESTAL_RADIUS_M + STAND_OVERHANG_M, PEDESTAL_RADIUS_M + STAND_OVERHANG_M
+    half_x, half_y = FOOTPRINT_HALF_M[placed]
+    return half_x + STAND_OVERHANG_M, half_y + STAND_OVERHANG_M
+
+
 RGBA: Final[dict[str, tuple[float, float, float, float]]] = {
     "banana": (0.95, 0.82, 0.15, 1.0),
     "basket": (0.50, 0.22, 0.62, 1.0),

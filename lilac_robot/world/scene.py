@@ -24,7 +24,7 @@ from lilac_robot.world import objects, rotations
 from lilac_robot.world.arm import HOME_JOINT_POSITIONS, gripper_closed
 from lilac_robot.world.grasp import STATE_SIZE as GRASP_STATE_SIZE
 from lilac_robot.world.grasp import GraspAssist
-from lilac_robot.world.layout import Layout, sample_layout
+from lilac_robot.world.layout import PLACED_OBJECTS, Layout, sample_layout
 from lilac_robot.world.marbles import settled_cup_contents
 from lilac_robot.world.model_pool import build_model
 from lilac_robot.world.scene_build import (
@@ -34,7 +34,10 @@ from lilac_robot.world.scene_build import (
     GRASPABLE_OBJECTS,
     GRIPPER_ACTUATOR,
     GRIPPER_CTRL_OPEN,
+    STAND_PARKED_HALF_SIZE_M,
+    STAND_PARKED_POS_M,
     TCP_SITE,
+    stand_geom_name,
 )
 
 
@@ -47,7 +50,7 @@ class World:
         grasp: the grasp assist (see `grasp.py`).
     """
 
-    def __init__(self, seed: int = 0, condition: str = "nominal"):
+    def __init__(self, seed: int = 0, condition: str = "nominal", task: str | None = None):
         self.model = build_model()
         self.data = mujoco.MjData(self.model)
         self.grasp = GraspAssist(self.model, GRASPABLE_OBJECTS)
@@ -80,20 +83,38 @@ class World:
         self._is_robot_body[[self.model.body(n).id for n in ("fr3_link0", *ARM_BODIES)]] = True
         self._is_arm_geom = self._is_arm_body[self.model.geom_bodyid]
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        self.layout: Layout = sample_layout(seed, condition)
-        self.reset(seed, condition)
+        self._stand_geoms = np.array([self.model.geom(stand_geom_name(name)).id for name in PLACED_OBJECTS])
+        stand_bodies = [self.model.body(stand_geom_name(name)).id for name in PLACED_OBJECTS]
+        self._stand_mocaps = self.model.body_mocapid[stand_bodies]
+        self._stand_bvh = dict(zip(PLACED_OBJECTS, self.model.body_bvhadr[stand_bodies].tolist()))  # one node: the stand's box
+        self.layout: Layout = sample_layout(seed, condition, task)
+        self.reset(seed, condition, task)
 
     # ---------------------------------------------------------------- episode control
-    def reset(self, seed: int, condition: str = "nominal") -> None:
-        """Arm at `HOME_JOINT_POSITIONS`, gripper open, objects where `seed` puts them, at rest."""
-        self.layout = sample_layout(seed, condition)
+    def reset(self, seed: int, condition: str = "nominal", task: str | None = None) -> None:
+        """Arm at `HOME_JOINT_POSITIONS`, gripper open, objects where `seed` puts them, at rest
+        (`task`: the task whose arrangement the `lila` condition lays out; see `layout.py`)."""
+        self.reset_to_layout(sample_layout(seed, condition, task))
+
+    def reset_to_layout(self, layout: Layout) -> None:
+        """As `reset`, with the objects where `layout` puts them (e.g. `layout.twin_layout`)."""
+        self.layout = layout
         mujoco.mj_resetData(self.model, self.data)
         self.grasp.release(self.data)
         self.data.qpos[self._arm_qpos] = HOME_JOINT_POSITIONS
         self.data.qpos[self._finger_qpos] = 0.04
         self._place_objects()
+        self._place_stands()
         self.set_arm_reference(HOME_JOINT_POSITIONS, np.zeros(7))
         self.set_gripper(0.0)
+        mujoco.mj_forward(self.model, self.data)
+
+    def place_arm(self, joint_positions: np.ndarray) -> None:
+        """Put the arm at rest at `joint_positions` (7,) rad, its servos holding them (a recording's
+        first state: call after a reset, before the first step)."""
+        self.data.qpos[self._arm_qpos] = joint_positions
+        self.data.qvel[self._arm_dof] = 0.0
+        self.set_arm_reference(np.asarray(joint_positions, dtype=float), np.zeros(7))
         mujoco.mj_forward(self.model, self.data)
 
     def _set_free_pose(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
@@ -104,13 +125,33 @@ class World:
     def _place_objects(self) -> None:
         p = self.layout.placements
         for name in ("banana", "basket", "pedestal", "mug", "tray"):
-            self._set_free_pose(name, np.array([p[name].x, p[name].y, 0.0]), rotations.about_z(p[name].yaw))
+            self._set_free_pose(name, np.array([p[name].x, p[name].y, p[name].z]), rotations.about_z(p[name].yaw))
         pedestal = p["pedestal"]
-        self._set_free_pose("bowl", np.array([pedestal.x, pedestal.y, objects.PEDESTAL_HEIGHT_M]), rotations.about_z(0.0))
+        self._set_free_pose("bowl", np.array([pedestal.x, pedestal.y, pedestal.z + objects.PEDESTAL_HEIGHT_M]), rotations.about_z(0.0))
         contents = settled_cup_contents()
-        cup = np.array([p["cup"].x, p["cup"].y, contents.cup_z])
+        cup = np.array([p["cup"].x, p["cup"].y, p["cup"].z + contents.cup_z])
         self._set_free_pose("cup", cup, contents.cup_quat)
         self.data.qpos[self._marble_position_index] = cup + contents.marble_offsets
+
+    def _place_stands(self) -> None:
+        """Size each raised object's stand to fill the space under it (its footprint plus
+        `objects.STAND_OVERHANG_M`, turned with it); park the others (`scene_build.add_stands`)."""
+        model = self.model
+        for name, geom, mocap in zip(PLACED_OBJECTS, self._stand_geoms.tolist(), self._stand_mocaps.tolist()):
+            placement = self.layout.placements[name]
+            raised = placement.z > 0.0
+            if raised:
+                half_x, half_y = objects.stand_half_extents_m(name)
+                size = np.array([half_x, half_y, placement.z / 2])
+                self.data.mocap_pos[mocap] = (placement.x, placement.y, placement.z / 2)
+                self.data.mocap_quat[mocap] = rotations.about_z(placement.yaw)
+            else:
+                size = np.full(3, STAND_PARKED_HALF_SIZE_M)
+                self.data.mocap_pos[mocap] = STAND_PARKED_POS_M
+            model.geom_size[geom] = size
+            model.geom_rbound[geom] = float(np.linalg.norm(size))
+            model.geom_aabb[geom] = model.bvh_aabb[self._stand_bvh[name]] = np.concatenate([np.zeros(3), size])  # the broadphase reads the body's
+            model.geom_rgba[geom, 3] = 1.0 if raised else 0.0
 
     def step(self, n_substeps: int = 1) -> None:
         """Advance physics by `n_substeps` x 0.002 s, applying the grasp-assist rules every substep.

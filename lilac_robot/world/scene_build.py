@@ -6,7 +6,8 @@ package (Apache-2.0, originally MuJoCo Menagerie); this module adds, with `mujoc
 the table (top at z = 0, the base frame's origin on it), a floor, lights, cameras, the TCP site
 `tcp` 0.1034 m along the hand's z axis from the flange (between the fingertips), gravity
 compensation on the arm (as the real arm's controller provides), the objects of `objects.py`,
-and the grasp-assist welds of `grasp.py`.
+the grasp-assist welds of `grasp.py`, and one parked, inert stand per placed object (`add_stands`)
+that raised layouts (the `lila` twin) size under their object.
 
 Physics: 500 Hz (dt = 0.002 s), implicit-fast integration, pyramidal friction cones, the
 conjugate-gradient constraint solver, island sleeping for bodies at rest (a sleeping island costs nothing until something awake touches it;
@@ -28,6 +29,7 @@ import numpy as np
 from lilac_robot.world import objects
 from lilac_robot.world.arm import TCP_OFFSET_M
 from lilac_robot.world.grasp import add_grasp_welds
+from lilac_robot.world.layout import PLACED_OBJECTS
 
 PHYSICS_DT_S: Final[float] = 0.002
 ARM_JOINTS: Final[tuple[str, ...]] = tuple(f"fr3_joint{i}" for i in range(1, 8))
@@ -166,9 +168,43 @@ def add_table(spec: mujoco.MjSpec) -> None:
     table.friction = [0.8, 0.005, 0.0001]
 
 
+STAND_PARKED_POS_M: Final[tuple[float, float, float]] = (0.0, 0.0, -2.0)
+STAND_PARKED_HALF_SIZE_M: Final[float] = 0.0005
+"""Where an unused stand waits, and its size there: a 1 mm cube far below the floor, touching nothing."""
+
+
+def stand_geom_name(placed: str) -> str:
+    """The stand under a placed object (`layout.PLACED_OBJECTS`); `World` sizes it from the layout."""
+    return f"stand_{placed}"
+
+
+def add_stands(spec: mujoco.MjSpec) -> None:
+    """One box per placed object, each on its own mocap body (static, posed through
+    `MjData.mocap_pos`: a world-body geom moved at run time would leave the world body's
+    compile-time bounding-volume tree behind), parked out of the way until a layout raises that object
+    (`Placement.z` > 0, the `lila` twin): `World` then sizes it to fill the space under it. Contacts
+    with the world body (table, floor) are excluded: both are immovable."""
+    for name in PLACED_OBJECTS:
+        body = spec.worldbody.add_body()
+        body.name = stand_geom_name(name)
+        body.mocap = True
+        body.pos = list(STAND_PARKED_POS_M)
+        stand = body.add_geom()
+        stand.name = stand_geom_name(name)
+        stand.type = mujoco.mjtGeom.mjGEOM_BOX
+        stand.size = [STAND_PARKED_HALF_SIZE_M] * 3
+        stand.rgba = [0.6, 0.5, 0.4, 0.0]
+        # Collision bits fixed at compile time (the broadphase reads the body's, compiled from
+        # them); a parked stand is 1 mm across, 1.2 m under the floor: it touches nothing.
+        stand.contype, stand.conaffinity = objects.SCENE_CONTYPE, objects.SCENE_CONAFFINITY
+        exclude = spec.add_exclude()
+        exclude.bodyname1, exclude.bodyname2 = "world", body.name
+
+
 def _add_environment(spec: mujoco.MjSpec) -> None:
     world = spec.worldbody
     add_table(spec)
+    add_stands(spec)
     floor = world.add_geom()
     floor.name = "floor"
     # A slab, not a plane: a plane's bounding box is infinite, so every awake body would be

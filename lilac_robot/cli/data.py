@@ -1,6 +1,6 @@
 # Exercised by tests/test_dataset_cli.py, tests/test_aggregation.py
 """`lilac data ...`: generate demonstrations, import the public LILA dataset, export to and import from
-LeRobot datasets, inspect and plot datasets."""
+LeRobot datasets, replay, inspect and plot datasets."""
 
 from __future__ import annotations
 
@@ -76,6 +76,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     aggregate.add_argument("--workers", type=int, default=None, help="parallel rollout processes (default: number of CPUs)")
     aggregate.add_argument("--json", action="store_true", help="print the round reports as one JSON object")
     aggregate.set_defaults(handler=_aggregate)
+
+    replay = commands.add_parser("replay", help="replay each task episode's joint trajectory in simulation, in its own recorded scene "
+                                 "(LILA imports: in the lila twin), and report the task success per task")
+    replay.add_argument("path", type=path_argument, metavar="DATASET", help="a dataset folder")
+    replay.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")
+    replay.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    replay.set_defaults(handler=_replay)
 
     info = commands.add_parser("info", help="episodes per intent, steps, utterances and action statistics")
     info.add_argument("path", type=path_argument, help="a dataset folder (or one episode file)")
@@ -209,6 +216,24 @@ def _import_lerobot(args: argparse.Namespace) -> int:
             for episode in episodes:
                 writer.write(episode)
     print(f"wrote {len(episodes)} episodes ({sum(e.num_steps for e in episodes)} steps) to {args.out}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from lilac_robot.data.dataset import read_manifest
+    from lilac_robot.data.replay import replay_dataset, summarize
+
+    if args.workers < 1:
+        raise UserInputError(f"--workers must be at least 1, got {args.workers}")
+    read_manifest(args.path)  # a clear error for a folder that is no dataset, before any work
+    summary = summarize(list(replay_dataset(args.path, workers=args.workers)))
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+        return 0
+    for task, row in summary["tasks"].items():
+        causes = ", ".join(f"{cause} {count}" for cause, count in row["failure_causes"].items()) or "none"
+        print(f"{task}: {row['success_rate']:.0%} of {row['episodes']} episodes (failures: {causes})")
+    print(f"all: {summary['success_rate']:.0%} of {summary['episodes']} episodes")
     return 0
 
 

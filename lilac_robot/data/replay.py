@@ -15,14 +15,14 @@ failure is found.
 Replays are deterministic: physics, the filter and the layout depend on the episode alone.
 Every result also records what the replay saw, to tell causes apart when one fails:
 whether the gripper was ever commanded closed, whether the grasp assist ever held the carried
-object, the TCP's distance to the carried object's grasp point when the gripper first closed,
+object, the TCP's distance to the carried object when the gripper first closed,
 the largest joint tracking error, and how often the filter shortened a command.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
@@ -54,11 +54,12 @@ class ReplayResult:
     failure_cause: str | None
     gripper_closed: bool  # the recording ever commands the gripper closed
     grasped: bool  # the grasp assist held the carried object at some step
-    grasp_distance_m: float | None  # TCP to the carried object's grasp point when the gripper first closed
+    grasp_distance_m: float | None  # TCP to the carried object's origin when the gripper first closed
     max_tracking_error_rad: float  # largest |q_measured - q_recorded| over the recorded steps
     joint_limit_clipped: int
     workspace_clipped: int
     speed_clipped: int
+    gripper_markers: str | None  # a LILA import's marker quality (none, suspect, consistent); None otherwise
 
 
 def episode_layout(episode: Episode, condition: str) -> Layout:
@@ -70,13 +71,13 @@ def episode_layout(episode: Episode, condition: str) -> Layout:
     return sample_layout(int(episode.seed), condition, episode.intent)
 
 
-def _grasp_point_distance(world: World, task: str) -> float:
-    """TCP to the point the expert grasps the carried object at (its centre for the banana and the
-    cup, the near handle bar for the basket, the rim for the bowl), m: the nearest of its candidates."""
-    carried = TASK_SPECS[task].carried
+def _carried_distance(world: World, task: str) -> float:
+    """Distance from the TCP to the carried object's body origin, m (its bottom centre; a hand that
+    grasps it stands about 2 cm from it for the banana, 8 cm for the cup, 7 cm across and 5 cm
+    above for the bowl, 17 cm for the basket's handle)."""
     tcp, _ = world.tcp_pose()
-    position, _ = world.object_pose(carried)
-    return float(np.linalg.norm(tcp - position)) if carried != "bowl" else float(abs(np.linalg.norm(tcp[:2] - position[:2]) - 0.0725))
+    position, _ = world.object_pose(TASK_SPECS[task].carried)
+    return float(np.linalg.norm(tcp - position))
 
 
 def replay_episode(episode: Episode, condition: str = "nominal", file: str = "") -> ReplayResult:
@@ -98,7 +99,7 @@ def replay_episode(episode: Episode, condition: str = "nominal", file: str = "")
         q_dot = (recorded[t + 1] - reference) * episode.control_rate_hz if moving else np.zeros(7)
         gripper = float(commands[min(t, steps)])
         if grasp_distance is None and gripper_closed(gripper):
-            grasp_distance = _grasp_point_distance(world, episode.intent)
+            grasp_distance = _carried_distance(world, episode.intent)
         guarded.command_joint_velocity(q_dot, gripper)
         grasped |= world.grasp.held_object == carried
         if moving:
@@ -113,7 +114,7 @@ def replay_episode(episode: Episode, condition: str = "nominal", file: str = "")
         file=file, task=episode.intent, success=status.success, failure_cause=None if status.success else (status.failure_cause or "not-done"),
         gripper_closed=bool(np.any(gripper_closed(commands))), grasped=grasped, grasp_distance_m=grasp_distance,
         max_tracking_error_rad=tracking, joint_limit_clipped=counters.joint_limit_clipped, workspace_clipped=counters.workspace_clipped,
-        speed_clipped=counters.speed_clipped,
+        speed_clipped=counters.speed_clipped, gripper_markers=episode.metadata.get("gripper_markers"),
     )
 
 
@@ -143,7 +144,10 @@ def replay_dataset(dataset: Path, workers: int = 1) -> Iterator[ReplayResult]:
 
 
 def summarize(results: Sequence[ReplayResult]) -> dict[str, Any]:
-    """`{"episodes", "success_rate", "tasks": {task: {"episodes", "success_rate", "failure_causes", "diagnostics"}}}`."""
+    """`{"episodes", "success_rate", "tasks": {task: {"episodes", "success_rate", "failure_causes",
+    "diagnostics"[, "by_gripper_markers"]}}}`: rates are fractions; `failure_causes` counts the
+    task's causes ("not-done": the recording ended without success or failure); `diagnostics`
+    counts what the module docstring lists; a LILA import also gets the success per marker quality."""
     tasks: dict[str, Any] = {}
     for task in sorted({r.task for r in results}):
         mine = [r for r in results if r.task == task]
@@ -163,10 +167,15 @@ def summarize(results: Sequence[ReplayResult]) -> dict[str, Any]:
                 "joint_limit_clipped_episodes": sum(r.joint_limit_clipped > 0 for r in mine),
                 "workspace_clipped_episodes": sum(r.workspace_clipped > 0 for r in mine),
                 "max_tracking_error_median_rad": round(float(np.median([r.max_tracking_error_rad for r in mine])), 4),
+                "speed_clipped_episodes": sum(r.speed_clipped > 0 for r in mine),
             },
         }
+        markers = [r for r in mine if r.gripper_markers is not None]
+        if markers:  # a LILA import: the outcome by the quality of its "<GRIP>" markers
+            tasks[task]["by_gripper_markers"] = {
+                quality: {"episodes": len(group), "success_rate": round(sum(r.success for r in group) / len(group), 4)}
+                for quality in ("consistent", "suspect", "none")
+                if (group := [r for r in markers if r.gripper_markers == quality])
+            }
     return {"episodes": len(results), "success_rate": round(sum(r.success for r in results) / len(results), 4) if results else 0.0, "tasks": tasks}
 
-
-def result_rows(results: Sequence[ReplayResult]) -> list[dict[str, Any]]:
-    return [asdict(r) for r in results]

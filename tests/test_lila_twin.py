@@ -1,0 +1,110 @@
+"""The LILA twin (layout `lila`: objects raised on stands, the rest parked) and `lilac data replay`.
+
+Real components: MuJoCo, the safety filter's joint-velocity path, the scripted expert's generated
+data, and the public LILA release (../shared/data/lila; the tests that need it skip, saying so,
+when it is absent).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lilac_robot.data.lila import convert_lila, read_lila
+from lilac_robot.data.lila_twin import demonstration_layout, twin_distribution
+from lilac_robot.data.replay import replay_episode
+from lilac_robot.world.layout import LILA_TWIN, PARKED_Z_M, PLACED_OBJECTS, Placement, sample_layout, twin_layout
+from lilac_robot.world.scene import World
+from lilac_robot.world.tasks import TASK_SPECS
+
+
+def _lilac(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "lilac_robot.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("replay") / "data"
+    done = _lilac("data", "generate", "--tasks", "pick-banana,pour-coffee", "--demos-per-task", "1", "--corrections-per-intent", "1",
+                  "--utterances-per-episode", "1", "--workers", "1", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def test_replay_of_generated_data_succeeds_and_is_deterministic(generated: Path) -> None:
+    first, second = (_lilac("data", "replay", str(generated), "--json") for _ in range(2))
+    assert first.returncode == 0, first.stderr
+    assert first.stdout == second.stdout
+    summary = json.loads(first.stdout)
+    assert summary["episodes"] == 2  # the task demonstrations; corrections have no task to replay
+    assert summary["success_rate"] == 1.0
+    assert set(summary["tasks"]) == {"pick-banana", "pour-coffee"}
+    assert all(row["episodes"] == 1 and row["success_rate"] == 1.0 for row in summary["tasks"].values())
+
+
+def test_replay_of_a_folder_that_is_no_dataset_is_one_clear_error(tmp_path: Path) -> None:
+    done = _lilac("data", "replay", str(tmp_path))
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and str(tmp_path) in done.stderr
+
+
+def test_a_raised_object_rests_on_its_stand_and_uninvolved_ones_are_parked() -> None:
+    layout = twin_layout("pick-banana", {"banana": Placement(0.45, 0.25, 0.3, 0.2), "basket": Placement(0.55, -0.05, 0.1)})
+    world = World()
+    world.reset_to_layout(layout)
+    world.step(500)  # 1 s
+    banana, _ = world.object_pose("banana")
+    np.testing.assert_allclose(banana, [0.45, 0.25, 0.2], atol=0.003)
+    basket, _ = world.object_pose("basket")
+    assert abs(basket[2]) < 0.003  # on the table: no stand under it
+    for name in ("pedestal", "cup", "mug", "tray"):
+        assert world.object_pose(name)[0][2] < PARKED_Z_M + 0.05, f"{name} is not parked on the floor"
+    world.reset(0)  # a nominal scene again: every stand parked, the banana on the table
+    world.step(100)
+    assert abs(world.object_pose("banana")[0][2]) < 0.003
+
+
+@pytest.mark.parametrize("task", sorted(LILA_TWIN))
+def test_lila_layouts_draw_within_the_spread_of_the_twin(task: str) -> None:
+    layouts = [sample_layout(seed, "lila", task) for seed in range(20)]
+    assert sample_layout(3, "lila", task) == layouts[3] and layouts[0] != layouts[1]
+    for layout in layouts:
+        assert layout.task == task and set(layout.placements) == set(PLACED_OBJECTS)
+        for name, ((x, y, z, _), (spread_x, spread_y, _)) in LILA_TWIN[task].items():
+            placement = layout.placements[name]
+            assert abs(placement.x - x) <= spread_x + 1e-12 and abs(placement.y - y) <= spread_y + 1e-12 and placement.z == z
+        assert all(layout.placements[name].z == PARKED_Z_M for name in PLACED_OBJECTS if name not in LILA_TWIN[task])
+    with pytest.raises(ValueError, match="lila condition needs one of the tasks"):
+        sample_layout(0, "lila")
+
+
+@pytest.fixture(scope="module")
+def lila_import(lila_dir: Path) -> list:
+    return convert_lila(read_lila(lila_dir))
+
+
+def test_the_twin_table_is_what_the_import_gives(lila_import: list) -> None:
+    assert twin_distribution(lila_import) == LILA_TWIN
+
+
+def test_a_demonstration_layout_places_its_task_objects_and_parks_the_rest(lila_import: list) -> None:
+    for episode in lila_import[:: len(lila_import) // 10]:
+        placements = demonstration_layout(episode).placements
+        spec = TASK_SPECS[episode.intent]
+        placed = {name for name, p in placements.items() if p.z >= 0.0}
+        assert placed == set(LILA_TWIN[episode.intent]), (episode.intent, placed)
+        assert (spec.carried if spec.carried != "bowl" else "pedestal") in placed
+
+
+def test_lila_pick_banana_demonstrations_with_consistent_markers_replay_and_unmarked_ones_never_close(lila_import: list) -> None:
+    banana = [e for e in lila_import if e.intent == "pick-banana" and e.metadata["split"] == "lila"]
+    consistent = [e for e in banana if e.metadata["gripper_markers"] == "consistent"][:4]
+    results = [replay_episode(e) for e in consistent]
+    assert sum(r.success for r in results) >= 3, results  # measured over the import: 21 of 24 such demonstrations
+    unmarked = next(e for e in lila_import if e.intent == "pick-banana" and e.metadata["gripper_markers"] == "none")
+    result = replay_episode(unmarked)
+    assert not result.success and not result.gripper_closed and result.grasp_distance_m is None

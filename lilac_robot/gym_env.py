@@ -80,7 +80,7 @@ class LilacTaskEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.task_id = task_id
         self.render_mode = render_mode
-        self.backend = SimRobot(World(0, condition), control_rate_hz=control_rate_hz, task=task_id)
+        self.backend = SimRobot(World(0, condition, task_id), control_rate_hz=control_rate_hz, task=task_id)
         # An agent's actions reach the simulated arm only through the safety filter (the per-axis
         # action box alone would allow sqrt(3) x the linear speed limit).
         self.robot = SafetyFilter(self.backend)

@@ -47,6 +47,18 @@ def test_replay_of_generated_data_succeeds_and_is_deterministic(generated: Path)
     assert all(row["episodes"] == 1 and row["success_rate"] == 1.0 for row in summary["tasks"].values())
 
 
+def test_the_twin_estimation_on_generated_data_finds_the_grasped_objects(generated: Path) -> None:
+    done = _lilac("data", "twin", str(generated), "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["twin"] is None  # no LILA imports in it
+    errors = report["estimate_errors"]
+    assert set(errors) == {"pick-banana", "pour-coffee"}
+    for task, carried in (("pick-banana", "banana"), ("pour-coffee", "cup")):
+        row = errors[task][carried]
+        assert row["demonstrations"] == 1 and row["horizontal_median_m"] < 0.005 and row["height_median_m"] < 0.015
+
+
 def test_replay_of_a_folder_that_is_no_dataset_is_one_clear_error(tmp_path: Path) -> None:
     done = _lilac("data", "replay", str(tmp_path))
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and str(tmp_path) in done.stderr

@@ -84,6 +84,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     replay.set_defaults(handler=_replay)
 
+    twin = commands.add_parser("twin", help="the LILA twin's placements from a LILA import, and the twin estimation's error on "
+                               "generated data (whose layouts are known)")
+    twin.add_argument("path", type=path_argument, metavar="DATASET", help="a dataset folder")
+    twin.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    twin.set_defaults(handler=_twin)
+
     info = commands.add_parser("info", help="episodes per intent, steps, utterances and action statistics")
     info.add_argument("path", type=path_argument, help="a dataset folder (or one episode file)")
     info.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -234,6 +240,33 @@ def _replay(args: argparse.Namespace) -> int:
         causes = ", ".join(f"{cause} {count}" for cause, count in row["failure_causes"].items()) or "none"
         print(f"{task}: {row['success_rate']:.0%} of {row['episodes']} episodes (failures: {causes})")
     print(f"all: {summary['success_rate']:.0%} of {summary['episodes']} episodes")
+    return 0
+
+
+def _twin(args: argparse.Namespace) -> int:
+    from lilac_robot.data.dataset import read_episodes, read_manifest
+    from lilac_robot.data.lila_twin import estimate_errors, twin_distribution
+
+    manifest = read_manifest(args.path)
+    episodes = read_episodes(args.path)
+    imported = [e for e in episodes if e.source == "lila-import"]
+    seeded = [e for e in episodes if e.seed is not None and e.source == "expert"]
+    if not imported and not seeded:
+        raise UserInputError(f"{args.path} holds neither LILA imports nor generated demonstrations; give a dataset of lilac data import-lila or generate")
+    plan = manifest.get("plan")
+    condition = str(plan.get("condition", "nominal")) if isinstance(plan, dict) else "nominal"
+    twin = twin_distribution(imported) if imported else None
+    errors = estimate_errors(seeded, condition) if seeded else None
+    if args.json:
+        print(json.dumps({"twin": twin, "estimate_errors": errors}, sort_keys=True))
+        return 0
+    for task, placements in (twin or {}).items():
+        for name, ((x, y, z, yaw), (sx, sy, syaw)) in placements.items():
+            print(f"twin {task} {name}: ({x:.3f}, {y:.3f}) m +- ({sx:.3f}, {sy:.3f}), {z:.3f} m up, yaw {yaw:.1f} +- {syaw:.1f} deg")
+    for task, objects in (errors or {}).items():
+        for name, row in objects.items():
+            print(f"error {task} {name}: {100 * row['horizontal_median_m']:.1f} cm across, {100 * row['height_median_m']:.1f} cm in height "
+                  f"(median of {row['demonstrations']})")
     return 0
 
 

@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render = commands.add_parser("render", help="write a PNG of the scene a task and seed determine")
     render.add_argument("--task", required=True, help="task id (the scene holds every object; the id is validated)")
     render.add_argument("--seed", type=int, default=0, help="scene seed (non-negative)")
-    render.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted or fixed (default nominal)")
+    render.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted, fixed or lila (the twin of the LILA workspace; default nominal)")
     render.add_argument("--camera", choices=CAMERA_CHOICES, default="user")
     render.add_argument("--out", type=path_argument, required=True, help="output PNG path")
     render.set_defaults(handler=_render)
@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     expert = commands.add_parser("expert", help="run the scripted expert; prints one JSON line per task")
     expert.add_argument("--task", default="all", help="'all' or comma-separated task ids")
     expert.add_argument("--seeds", type=int, default=50, help="seeds 0..N-1 per task")
-    expert.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted or fixed (default nominal)")
+    expert.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted, fixed or lila (the twin of the LILA workspace; default nominal)")
     expert.add_argument("--rate", type=float, default=10.0, help="control rate, Hz (divides 500, at most 100)")
     expert.add_argument("--video", type=path_argument, default=None, help="folder for one MP4 per episode (must not exist)")
     expert.set_defaults(handler=_expert)
@@ -56,7 +56,7 @@ def _render(args: argparse.Namespace) -> int:
     from lilac_robot.world.render import Renderer, write_png
     from lilac_robot.world.scene import World
 
-    world = World(args.seed, args.condition)
+    world = World(args.seed, args.condition, args.task)
     renderer = Renderer(world, width=960, height=720, camera=args.camera)
     write_png(renderer.render(), args.out)
     renderer.close()
@@ -91,7 +91,7 @@ def _run_expert_table(tasks: tuple[str, ...], args: argparse.Namespace, video_di
     from lilac_robot.robot.sim import SimRobot
     from lilac_robot.world.scene import World
 
-    world = World(0, args.condition)
+    world = World(0, args.condition, tasks[0])
     for task in tasks:
         robot = SimRobot(world, control_rate_hz=args.rate, task=task)
         successes = 0

@@ -77,7 +77,7 @@ class _Worker:
         from lilac_robot.world.scene import World
 
         self.plan = plan
-        self.world = World(0, plan.condition)
+        self.world = World(0, plan.condition, plan.tasks[0])  # `lila` lays out per task; each job's reset picks its own
         self.phrasings = load_phrasings()
         self.period_s = 1.0 / plan.control_rate_hz
 

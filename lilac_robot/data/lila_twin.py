@@ -125,7 +125,8 @@ def twin_distribution(episodes: Sequence[Episode]) -> dict[str, dict[str, tuple[
     by_task: dict[str, list[tuple[dict[str, Placement], dict[str, str]]]] = {}
     for episode in episodes:
         if episode.metadata.get("kind", "task") == "task":
-            methods = dict(episode.metadata.get("object_position_methods", {}))
+            recorded = episode.metadata.get("object_position_methods", {})
+            methods = {str(k): str(v) for k, v in recorded.items()} if isinstance(recorded, dict) else {}
             by_task.setdefault(episode.intent, []).append((dict(demonstration_layout(episode).placements), methods))
     table: dict[str, dict[str, tuple[tuple[float, float, float, float], tuple[float, float, float]]]] = {}
     for task in sorted(by_task):

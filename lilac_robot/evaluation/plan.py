@@ -19,8 +19,10 @@ from lilac_robot.intents import TASK_IDS
 
 GENERALISATION_CONDITIONS: tuple[str, ...] = ("nominal", "shifted", "ambiguous")
 """For runs trained on nominal scenes: what `--condition all` means."""
-EVALUATION_CONDITIONS: tuple[str, ...] = GENERALISATION_CONDITIONS + ("fixed",)
-"""`fixed` evaluates runs trained on fixed-layout data (`lilac data generate --condition fixed`)."""
+EVALUATION_CONDITIONS: tuple[str, ...] = GENERALISATION_CONDITIONS + ("fixed", "lila")
+"""`fixed` evaluates runs trained on fixed-layout data (`lilac data generate --condition fixed`);
+`lila` in the twin of the LILA workspace (`world.layout`: each task's arrangement in the public
+LILA demonstrations)."""
 USER_GROUP_NAMES: tuple[str, ...] = ("oracle", "population")
 
 
@@ -37,8 +39,8 @@ class EpisodeSpec:
 
     @property
     def world_condition(self) -> str:
-        """The scene distribution: `shifted` or `fixed` scenes for those conditions, nominal ones otherwise."""
-        return self.condition if self.condition in ("shifted", "fixed") else "nominal"
+        """The scene distribution: `shifted`, `fixed` or `lila` scenes for those conditions, nominal ones otherwise."""
+        return self.condition if self.condition in ("shifted", "fixed", "lila") else "nominal"
 
     @property
     def user_seed(self) -> int:

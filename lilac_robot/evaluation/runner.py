@@ -75,7 +75,7 @@ class EpisodeRunner:
         `log` receives every step and an end record holding the task's verdict (`lilac study`);
         `time_limit_s` ends the episode sooner than the task's own limit (cause "timeout").
         """
-        world = World(spec.seed, spec.world_condition)
+        world = World(spec.seed, spec.world_condition, spec.task)
         backend = SimRobot(world, control_rate_hz=self.control_rate_hz, task=spec.task)
         robot = SafetyFilter(backend)
         observation = robot.reset(spec.seed)

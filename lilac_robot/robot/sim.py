@@ -111,11 +111,12 @@ class SimRobot:
         return None if self._task is None else self._task.status
 
     def reset(self, seed: int | None = None) -> Observation:
-        """Home pose, gripper open, scene laid out by `seed` (the current layout's seed if None)."""
+        """Home pose, gripper open, scene laid out by `seed` (the current layout's seed if None) under
+        the current layout's condition (`lila`: this robot's task's twin arrangement)."""
         if seed is not None and seed < 0:
             raise UserInputError(f"seed must be a non-negative integer, got {seed}")
         layout = self.world.layout
-        self.world.reset(layout.seed if seed is None else seed, layout.condition, layout.task)
+        self.world.reset(layout.seed if seed is None else seed, layout.condition, self.task_id or layout.task)
         self._q_ref = self.world.arm_joint_positions()
         self.ik.forget_residual()
         self._gripper = 0.0

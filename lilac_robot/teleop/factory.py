@@ -90,7 +90,7 @@ def build_sim_robot(
 
     if condition not in CONDITIONS:
         raise UserInputError(f"unknown scene condition {condition!r}; choose one of: {', '.join(CONDITIONS)}")
-    backend = SimRobot(World(seed, condition), control_rate_hz=control_rate_hz, task=task)
+    backend = SimRobot(World(seed, condition, task), control_rate_hz=control_rate_hz, task=task)
     robot = SafetyFilter(backend, limits)
     robot.reset(seed)
     return robot, backend

@@ -145,6 +145,27 @@ def test_5_cm_move_along_x_at_the_commanded_speed(franka: FrankaRobot) -> None:
     assert cruise_speed_m_s == pytest.approx(speed_m_s, rel=0.1)
 
 
+def test_joint_velocity_through_the_safety_filter_turns_the_base_joint(franka: FrankaRobot) -> None:
+    speed_rad_s, periods = 0.1, 10
+    robot = SafetyFilter(franka)  # LILA's action space, on the path every command takes
+    try:
+        start = robot.observe().joint_positions
+        q_dot = np.zeros(7)
+        q_dot[0] = speed_rad_s
+        for _ in range(periods):
+            robot.command_joint_velocity(q_dot, 0.0)
+            time.sleep(CONTROL_PERIOD_S)
+        robot.command_joint_velocity(np.zeros(7), 0.0)
+        assert wait_for(lambda: tcp_at_rest(robot), timeout_s=5.0), "the arm never came to rest"
+        moved = robot.observe().joint_positions - start
+        assert robot.counters.rejected == 0 and robot.counters.joint_limit_clipped == 0
+    finally:
+        robot.close()
+    # 1 s at 0.1 rad/s on wall-clock pacing (the motion ramps up and down within its limits)
+    assert moved[0] == pytest.approx(speed_rad_s * periods * CONTROL_PERIOD_S, abs=0.03), moved
+    assert np.all(np.abs(moved[1:]) < 0.01), moved
+
+
 def drive_along_x(robot: SafetyFilter, speed_m_s: float, distance_m: float) -> tuple[np.ndarray, float]:
     """Command +x at `speed_m_s` (slowing over the last period) until `distance_m` is covered.
 

@@ -141,10 +141,32 @@ def test_gripper_toggle_and_bad_configuration():
     assert [c.gripper for c in commands] == [1.0, 1.0, 0.0]
     with pytest.raises(UserInputError, match="unknown latent-action controller"):
         LatentActionController(TableModel(), "imitation")
-    joint_model = TableModel()
-    joint_model.action_space = "joint-delta"
-    with pytest.raises(UserInputError, match="ee-delta"):
-        LatentActionController(joint_model, "lilac")
+    other_model = TableModel()
+    other_model.action_space = "joint-velocity"
+    with pytest.raises(UserInputError, match="ee-delta or joint-delta"):
+        LatentActionController(other_model, "lilac")
+
+
+class JointTableModel(TableModel):
+    """A joint-space model (LILA's action space): a fixed (2, 7) basis of joint displacements per step."""
+
+    action_space = "joint-delta"
+    BASIS = np.array([[0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.01, 0.0, 0.01, 0.0, 0.0, 0.0]])
+
+    def basis(self, observation, parse):
+        return self.BASIS
+
+
+def test_a_joint_space_model_offers_the_twist_view_of_its_basis():
+    from lilac_robot.robot.kinematics import tcp_jacobian
+
+    controller = LatentActionController(JointTableModel(), "lila")
+    observation = _observation()
+    controller.reset(observation)
+    controller.step(UserInput(utterance="pour the coffee"), observation)  # the space holds from the next step on
+    command = controller.step(UserInput(z=np.array([0.5, -1.0])), observation)
+    expected = tcp_jacobian(observation.joint_positions) @ (JointTableModel.BASIS.T @ np.array([0.5, -1.0])) * MODEL_RATE_HZ
+    np.testing.assert_allclose(command.twist_base, expected)
 
 
 class CountingTableModel(TableModel):

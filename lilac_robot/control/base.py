@@ -14,7 +14,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from lilac_robot.errors import UserInputError
 from lilac_robot.robot.base import Command, Observation
+from lilac_robot.robot.kinematics import twist_view
 
 
 @dataclass(frozen=True)
@@ -112,3 +114,16 @@ class Controller(Protocol):
     def status(self) -> ControllerStatus:
         """What the controller does now (instruction, correction, exemplar, alpha, mode)."""
         ...
+
+
+def twist_basis(action_space: str, observation: Observation, action_basis: np.ndarray, control_rate_hz: float) -> np.ndarray:
+    """(2, 6) twist basis (m/s, rad/s per unit z, base frame) of a control space given in a model's
+    action units per control step: for `ee-delta` the basis times the rate f; for `joint-delta`
+    (a joint-space space, LILA's) its twist view at the observed joints, (J(q) B^T)^T f
+    (`kinematics.twist_view`), the motion each stick axis gives the hand right now."""
+    basis = np.asarray(action_basis, dtype=float)
+    if action_space == "ee-delta":
+        return basis * control_rate_hz
+    if action_space == "joint-delta":
+        return twist_view(observation.joint_positions, basis).T * control_rate_hz
+    raise UserInputError(f"no control space for {action_space!r} actions; train with --action-space ee-delta or joint-delta")

@@ -5,7 +5,10 @@ depends on the state and (for LILA/LILAC) an utterance: a_hat = z_0 B_0 + z_1 B_
 (2, d) basis `basis(observation, parse)` in action units per control step. For the `ee-delta`
 action space an action [dp (m), rotvec (rad)] over one model control period becomes a twist
 (m/s, rad/s, base frame) as twist_base = action * f_model, f_model the model's control rate in Hz,
-so the joystick commands the same velocity whatever rate the session runs at.
+so the joystick commands the same velocity whatever rate the session runs at. A `joint-delta`
+run (LILA's action space: joint displacements per step) offers the twist view of its joint-space
+basis at the current joints, J(q) B^T f: the hand moves as the joint motion B^T z would move it
+to first order, driven through the twist path (the arm's redundancy is left to the IK).
 
 The utterance lifecycle (LILAC):
     * the first accepted utterance is the instruction;
@@ -32,7 +35,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from lilac_robot.control.base import ControllerStatus, ControlSpace, UserInput
+from lilac_robot.control.base import ControllerStatus, ControlSpace, UserInput, twist_basis
 from lilac_robot.control.gripper import GripperToggle
 from lilac_robot.control.stop import StopHold
 from lilac_robot.errors import UserInputError
@@ -78,10 +81,8 @@ class LatentActionController:
     def __init__(self, model: LatentDecoder, variant: LatentVariant) -> None:
         if variant not in LATENT_METHODS:
             raise UserInputError(f"unknown latent-action controller {variant!r}; choose lilac, lila or nolang")
-        if model.action_space != "ee-delta":
-            raise UserInputError(
-                f"teleoperation needs a run trained on ee-delta actions, this one uses {model.action_space}; train with --action-space ee-delta"
-            )
+        if model.action_space not in ("ee-delta", "joint-delta"):
+            raise UserInputError(f"no control space for {model.action_space!r} actions; train with --action-space ee-delta or joint-delta")
         self.model = model
         self.name: str = variant
         self.variant: LatentVariant = variant
@@ -167,7 +168,8 @@ class LatentActionController:
         """The (2, 6) twist basis of the utterance in force; None before the first instruction.
 
         basis_twist_base = model.basis(observation, parse) * control_rate_hz (an action is a
-        displacement per control step, a twist is per second).
+        displacement per control step, a twist is per second); for a joint-delta run, the twist
+        view J(q) B^T of its joint-space basis (`control.base.twist_basis`).
         """
         if not self.has_control_space:
             return None
@@ -175,7 +177,7 @@ class LatentActionController:
         cached = self._space_cache
         if cached is not None and cached[0] is observation and cached[1] is parse:
             return cached[2]
-        basis = np.asarray(self.model.basis(observation, parse), dtype=float) * self._to_twist
+        basis = twist_basis(self.model.action_space, observation, self.model.basis(observation, parse), self._to_twist)
         label = "no language" if parse is None else f"{'correction' if len(self.stack) > 1 else 'instruction'}: {parse.utterance}"
         space = ControlSpace(basis_twist_base=basis, label=label, utterance=None if parse is None else parse.utterance)
         self._space_cache = (observation, parse, space)

@@ -13,7 +13,7 @@ grasp point and psi the hand's yaw where the tool passed closest to it:
 | bowl (carried, on pedestal)  | g on its rim towards -y: centre g + (0, rim radius), bowl bottom g_z - (height - 12 mm), the pedestal under it |
 | cup (carried)                | centre (g_x, g_y), bottom g_z - (height - 20 mm)                     |
 | basket, tray (place target)  | the carried object's bottom at the release point r (its offset from the TCP kept from the grasp); the tray under it, the basket's rim at it |
-| bowl, mug (pour target)      | centre under the pour point p, rim `POUR_RIM_BELOW_TCP_M` below it   |
+| bowl, mug (pour target)      | centre under the pour point p, rim `POUR_RIM_BELOW_TCP_M` (8.8 cm, where the expert pours from) below it |
 
 A bottom below the table top is put on the table (z = 0): the estimates cannot tell a support
 lower than the table. Targets' yaws are not observed (0). Objects the task does not involve are
@@ -42,7 +42,7 @@ from lilac_robot.world.tasks import TASK_SPECS
 
 BOWL_GRASP_BELOW_RIM_M: Final[float] = 0.012  # the expert's grasp on the bowl's wall, below its rim
 CUP_GRASP_BELOW_RIM_M: Final[float] = 0.02  # the expert's grasp on the cup, below its rim
-POUR_RIM_BELOW_TCP_M: Final[float] = 0.05  # the target's rim below the TCP at the pour point (the expert's pour edge clearance)
+POUR_RIM_BELOW_TCP_M: Final[float] = 0.088  # the target's rim below the TCP at the pour point: where the expert's pours put it (measured, `estimate_errors`)
 
 
 def _closest_step(ee_position: np.ndarray, point: np.ndarray) -> int:

@@ -54,7 +54,7 @@ class JointLimitResult:
 def _largest_factor(requested: np.ndarray, allowed_low: np.ndarray, allowed_high: np.ndarray) -> float:
     """The largest s in [0, 1] with allowed_low <= s requested <= allowed_high elementwise
     (allowed_low <= 0 <= allowed_high, so s = 0 always fits)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # huge requests give factors near 0, not warnings
         up = np.where(requested > 0, allowed_high / requested, np.inf)
         down = np.where(requested < 0, allowed_low / requested, np.inf)
     return max(min(1.0, float(np.min(up)), float(np.min(down))), 0.0)

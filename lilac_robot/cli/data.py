@@ -40,6 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     import_lila.add_argument("lila_dir", type=path_argument, metavar="DIR", help="the LILA folder (holding lila-demonstrations-mturk/ and il-demonstrations-mturk/)")
     import_lila.add_argument("--out", type=path_argument, required=True, help="new dataset folder to write")
     import_lila.add_argument("--tasks", default="all", help="'all' or comma-separated task ids (default: all)")
+    import_lila.add_argument("--splits", default="lila,il", help="comma-separated splits: lila (15 demonstrations per task, what LILA's "
+                             "models were trained on), il (30 per task) (default: both)")
     import_lila.set_defaults(handler=_import_lila)
 
     export = commands.add_parser("export", help="write a dataset in another format (LeRobotDataset v3.0)")
@@ -170,10 +172,10 @@ def _import_lila(args: argparse.Namespace) -> int:
     from lilac_robot.world.objects import TRACKED_OBJECTS
 
     check_output_folder(args.out, DATASET_KIND, inputs=[args.lila_dir])  # before any reading, so a bad --out costs nothing
-    episodes = convert_lila(read_lila(args.lila_dir, tasks))  # validates everything before writing
+    episodes = convert_lila(read_lila(args.lila_dir, tasks, tuple(s.strip() for s in args.splits.split(",") if s.strip())))  # validates all before writing
     splits = {split: sum(e.metadata["split"] == split for e in episodes) for split in ("lila", "il")}
     with atomic_directory(args.out, DATASET_KIND, inputs=[args.lila_dir]) as staging:
-        extra = {"source": "lila-import", "lila_dir": str(args.lila_dir.resolve()), "splits": splits, "tasks": list(tasks)}
+        extra: dict[str, Any] = {"source": "lila-import", "lila_dir": str(args.lila_dir.resolve()), "splits": splits, "tasks": list(tasks)}
         with EpisodeWriter(staging, TRACKED_OBJECTS, description="the public LILA dataset, converted", manifest_extra=extra) as writer:
             for episode in tqdm(episodes, desc="writing LILA episodes", unit="episode"):
                 writer.write(episode)

@@ -155,8 +155,8 @@ def read_lila_split(lila_dir: Path, split: str, task: str) -> list[LilaDemo]:
     return demos
 
 
-def read_lila(lila_dir: Path, tasks: Sequence[str] = TASK_IDS) -> list[LilaDemo]:
-    """Every raw demonstration of `tasks` in both splits, LILA split first."""
+def read_lila(lila_dir: Path, tasks: Sequence[str] = TASK_IDS, splits: Sequence[str] = tuple(SPLIT_FOLDERS)) -> list[LilaDemo]:
+    """Every raw demonstration of `tasks` in `splits` (default both), in `SPLIT_FOLDERS` order."""
     lila_dir = Path(lila_dir)
     if not lila_dir.is_dir():
         raise UserInputError(f"{lila_dir} is not a folder; give the folder of the LILA release (holding {', '.join(SPLIT_FOLDERS.values())})")
@@ -166,7 +166,10 @@ def read_lila(lila_dir: Path, tasks: Sequence[str] = TASK_IDS) -> list[LilaDemo]
     unknown = [t for t in tasks if t not in TASK_IDS]
     if unknown:
         raise UserInputError(f"unknown task id {unknown[0]!r}; choose any of: {', '.join(TASK_IDS)}")
-    return [demo for split in SPLIT_FOLDERS for task in tasks for demo in read_lila_split(lila_dir, split, task)]
+    unknown = [s for s in splits if s not in SPLIT_FOLDERS]
+    if unknown or not splits:
+        raise UserInputError(f"unknown split {(unknown or [''])[0]!r}; choose any of: {', '.join(SPLIT_FOLDERS)}")
+    return [demo for split in SPLIT_FOLDERS if split in splits for task in tasks for demo in read_lila_split(lila_dir, split, task)]
 
 
 def _marker_quality(demo: LilaDemo, detected_grasp: int | None, accepted_grasp: int | None) -> str:

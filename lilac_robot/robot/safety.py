@@ -39,9 +39,10 @@ the servos' overshoot past a commanded stop, measured on the simulated arm in
 
 Joint velocities. `command_joint_velocity(q_dot, gripper)` is the same filter for a backend that
 takes joint velocities (`base.JointVelocityRobot`; LILA's action space): malformed input is
-rejected as in 1., and `joint_guard.JointVelocityGuard` scales q_dot by the largest factor that
-keeps the joint speeds and the joint range, and the Cartesian speed and workspace box of the TCP
-twist J(q) q_dot the motion makes, within the limits (its docstring states the maths).
+rejected as in 1., and `joint_guard.JointVelocityGuard` scales q_dot down to the joint speed
+limits, clips each joint so it closes on its range no faster than the geometry closes on a face,
+and scales the result to keep the Cartesian speed and the workspace box of the TCP twist
+J(q) q_dot the motion makes within the limits (its docstring states the maths).
 
 A deadman stops the robot when no command arrives for `command_timeout_s`: for `realtime`
 backends a watchdog thread commands zero velocity (gripper unchanged) once the last command is
@@ -234,7 +235,7 @@ class SafetyFilter:
         forward it to the backend's `command_joint_velocity` (a `JointVelocityRobot`).
 
         Malformed input (not 7 finite real numbers, or a bad gripper) becomes zero velocity with
-        the gripper unchanged and one logged error; a valid command is scaled by
+        the gripper unchanged and one logged error; a valid command is limited by
         `joint_guard.JointVelocityGuard` (joint speed, joint range, the Cartesian speed of the
         motion it makes and the workspace box). Failures stop the robot as `command` does.
         """

@@ -201,6 +201,7 @@ def _edited_log(world, tmp_path, header_changes):
 RAISED_LIMITS = {
     "max_linear_speed": 5.0, "max_angular_speed": 50.0, "workspace_min_base": [-5.0, -5.0, -5.0],
     "workspace_max_base": [5.0, 5.0, 5.0], "geometry_margin_m": 0.0, "command_timeout_s": 100.0,
+    "max_joint_speed_fraction": 2.0, "joint_limit_margin_rad": 0.0,
 }  # fmt: skip
 
 

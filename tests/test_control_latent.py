@@ -165,8 +165,25 @@ def test_a_joint_space_model_offers_the_twist_view_of_its_basis():
     controller.reset(observation)
     controller.step(UserInput(utterance="pour the coffee"), observation)  # the space holds from the next step on
     command = controller.step(UserInput(z=np.array([0.5, -1.0])), observation)
-    expected = tcp_jacobian(observation.joint_positions) @ (JointTableModel.BASIS.T @ np.array([0.5, -1.0])) * MODEL_RATE_HZ
-    np.testing.assert_allclose(command.twist_base, expected)
+    joint_velocities = JointTableModel.BASIS.T @ np.array([0.5, -1.0]) * MODEL_RATE_HZ
+    np.testing.assert_allclose(command.joint_velocities, joint_velocities)  # what the robot is sent
+    np.testing.assert_allclose(command.twist_base, tcp_jacobian(observation.joint_positions) @ joint_velocities)  # its twist view
+    assert controller.step(UserInput(), observation).joint_velocities.tolist() == [0.0] * 7  # the stick at centre
+
+
+def test_a_session_drives_the_simulated_arm_with_a_joint_space_model_through_the_joint_velocity_path():
+    from lilac_robot.robot.safety import SafetyFilter
+    from lilac_robot.robot.sim import SimRobot
+    from lilac_robot.teleop.input import ScriptedInput
+    from lilac_robot.teleop.session import run_session
+
+    robot = SafetyFilter(SimRobot(control_rate_hz=MODEL_RATE_HZ))
+    start = robot.reset(0).joint_positions
+    inputs = [UserInput(utterance="pour the coffee")] + [UserInput(z=np.array([1.0, 0.0]))] * 5
+    run_session(robot, LatentActionController(JointTableModel(), "lila"), ScriptedInput(inputs))
+    moved = robot.observe().joint_positions - start
+    assert moved[0] == pytest.approx(5 * JointTableModel.BASIS[0, 0], abs=0.01)  # joint 1 turned 5 steps of 0.02 rad
+    assert np.all(np.abs(moved[1:]) < 0.01)
 
 
 class CountingTableModel(TableModel):

@@ -59,6 +59,12 @@ class ControlSpace:
     basis_twist_base: np.ndarray
     label: str
     utterance: str | None = None
+    basis_joint: np.ndarray | None = None
+
+    def joint_velocities(self, z: np.ndarray) -> np.ndarray | None:
+        """The (7,) joint velocities (rad/s) a joint-space space maps `z` to, basis_joint.T @ z;
+        None for a twist space (basis_joint None)."""
+        return None if self.basis_joint is None else self.basis_joint.T @ np.asarray(z, dtype=float)
 
     def twist(self, z: np.ndarray) -> np.ndarray:
         """The (6,) twist this space maps joystick `z` (2,) to: basis_twist_base.T @ z."""

@@ -6,9 +6,9 @@ depends on the state and (for LILA/LILAC) an utterance: a_hat = z_0 B_0 + z_1 B_
 action space an action [dp (m), rotvec (rad)] over one model control period becomes a twist
 (m/s, rad/s, base frame) as twist_base = action * f_model, f_model the model's control rate in Hz,
 so the joystick commands the same velocity whatever rate the session runs at. A `joint-delta`
-run (LILA's action space: joint displacements per step) offers the twist view of its joint-space
-basis at the current joints, J(q) B^T f: the hand moves as the joint motion B^T z would move it
-to first order, driven through the twist path (the arm's redundancy is left to the IK).
+run (LILA's action space: joint displacements per step) commands joint velocities B^T z f
+(`Command.joint_velocities`, sent through `SafetyFilter.command_joint_velocity`), and its control
+space also carries their twist view at the current joints, J(q) B^T f, for users and displays.
 
 The utterance lifecycle (LILAC):
     * the first accepted utterance is the instruction;
@@ -43,7 +43,7 @@ from lilac_robot.intents import STOP_INTENT
 from lilac_robot.language.parser import ParseResult
 from lilac_robot.language.reading import says_stop
 from lilac_robot.methods import LATENT_METHODS
-from lilac_robot.robot.base import TWIST_DIM, Command, Observation
+from lilac_robot.robot.base import ARM_DOF, TWIST_DIM, Command, Observation
 
 LatentVariant = Literal["lilac", "lila", "nolang"]
 INSTRUCTION_ALPHA = 1.0
@@ -155,6 +155,9 @@ class LatentActionController:
         gripper = self.gripper.update(user_input.gripper_toggle)
         space = self.control_space(observation)
         twist_base = space.twist(user_input.z) if space is not None else np.zeros(TWIST_DIM)
+        joint_velocities = space.joint_velocities(user_input.z) if space is not None else None
+        if joint_velocities is None and self.model.action_space == "joint-delta":
+            joint_velocities = np.zeros(ARM_DOF)
         if user_input.end_correction:
             self._end_correction()
         self.last_parse = None
@@ -162,14 +165,16 @@ class LatentActionController:
             self.last_parse = self._apply_utterance(user_input.utterance.strip())
         if self.hold.holds(user_input.z):
             twist_base = np.zeros(TWIST_DIM)
-        return Command(twist_base=twist_base, gripper=gripper)
+            joint_velocities = None if joint_velocities is None else np.zeros(ARM_DOF)
+        return Command(twist_base=twist_base, gripper=gripper, joint_velocities=joint_velocities)
 
     def control_space(self, observation: Observation) -> ControlSpace | None:
         """The (2, 6) twist basis of the utterance in force; None before the first instruction.
 
         basis_twist_base = model.basis(observation, parse) * control_rate_hz (an action is a
         displacement per control step, a twist is per second); for a joint-delta run, the twist
-        view J(q) B^T of its joint-space basis (`control.base.twist_basis`).
+        view J(q) B^T of its joint-space basis (`control.base.twist_basis`), with the joint basis
+        itself as `basis_joint`.
         """
         if not self.has_control_space:
             return None
@@ -177,9 +182,11 @@ class LatentActionController:
         cached = self._space_cache
         if cached is not None and cached[0] is observation and cached[1] is parse:
             return cached[2]
-        basis = twist_basis(self.model.action_space, observation, self.model.basis(observation, parse), self._to_twist)
+        action_basis = np.asarray(self.model.basis(observation, parse), dtype=float)
+        basis = twist_basis(self.model.action_space, observation, action_basis, self._to_twist)
+        joint_basis = action_basis * self._to_twist if self.model.action_space == "joint-delta" else None
         label = "no language" if parse is None else f"{'correction' if len(self.stack) > 1 else 'instruction'}: {parse.utterance}"
-        space = ControlSpace(basis_twist_base=basis, label=label, utterance=None if parse is None else parse.utterance)
+        space = ControlSpace(basis_twist_base=basis, label=label, utterance=None if parse is None else parse.utterance, basis_joint=joint_basis)
         self._space_cache = (observation, parse, space)
         return space
 

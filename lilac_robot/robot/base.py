@@ -57,10 +57,15 @@ class Command:
     Attributes:
         twist_base: (6,) end-effector twist, m/s and rad/s, base frame.
         gripper: 0 open, 1 closed.
+        joint_velocities: (7,) rad/s, set by a controller of a joint-space control space (a
+            joint-delta run, LILA's action space): the robot is then sent these
+            (`SafetyFilter.command_joint_velocity`) and `twist_base` is their twist view
+            J(q) q_dot at the current joints, for displays and logs. None: the twist is sent.
     """
 
     twist_base: np.ndarray
     gripper: float
+    joint_velocities: np.ndarray | None = None
 
 
 @runtime_checkable

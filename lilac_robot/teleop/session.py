@@ -118,7 +118,10 @@ def run_session(
                 break
             command = controller.step(user_input, observation)
             t_control = time.perf_counter()
-            robot.command(command.twist_base, command.gripper)
+            if command.joint_velocities is not None:
+                robot.command_joint_velocity(command.joint_velocities, command.gripper)
+            else:
+                robot.command(command.twist_base, command.gripper)
             t_robot = time.perf_counter()
             next_observation = robot.observe()
             t_observe = time.perf_counter()

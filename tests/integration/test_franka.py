@@ -146,23 +146,25 @@ def test_5_cm_move_along_x_at_the_commanded_speed(franka: FrankaRobot) -> None:
 
 
 def test_joint_velocity_through_the_safety_filter_turns_the_base_joint(franka: FrankaRobot) -> None:
-    speed_rad_s, periods = 0.1, 10
+    speed_rad_s, turn_rad = 0.1, 0.1
     robot = SafetyFilter(franka)  # LILA's action space, on the path every command takes
     try:
         start = robot.observe().joint_positions
-        q_dot = np.zeros(7)
-        q_dot[0] = speed_rad_s
-        for _ in range(periods):
+        for _ in range(60):  # at most 6 s wall time; closed loop, so a loaded machine only slows it
+            remaining_rad = turn_rad - (robot.observe().joint_positions[0] - start[0])
+            if remaining_rad < 0.001:
+                break
+            q_dot = np.zeros(7)
+            q_dot[0] = min(speed_rad_s, remaining_rad / CONTROL_PERIOD_S)  # slow down over the last period
             robot.command_joint_velocity(q_dot, 0.0)
             time.sleep(CONTROL_PERIOD_S)
         robot.command_joint_velocity(np.zeros(7), 0.0)
         assert wait_for(lambda: tcp_at_rest(robot), timeout_s=5.0), "the arm never came to rest"
         moved = robot.observe().joint_positions - start
-        assert robot.counters.rejected == 0 and robot.counters.joint_limit_clipped == 0
+        assert robot.counters.rejected == 0 and robot.counters.joint_limit_clipped == 0 and robot.counters.speed_clipped == 0
     finally:
         robot.close()
-    # 1 s at 0.1 rad/s on wall-clock pacing (the motion ramps up and down within its limits)
-    assert moved[0] == pytest.approx(speed_rad_s * periods * CONTROL_PERIOD_S, abs=0.03), moved
+    assert moved[0] == pytest.approx(turn_rad, abs=0.01), moved  # the commanded joint, and only it, turned
     assert np.all(np.abs(moved[1:]) < 0.01), moved
 
 

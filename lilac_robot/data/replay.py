@@ -1,3 +1,4 @@
+# Exercised by tests/test_lila_twin.py
 """Replay recorded episodes in simulation: `lilac data replay DATASET`.
 
 Each task episode is laid out in its own recorded scene: a generated one by its seed (under the

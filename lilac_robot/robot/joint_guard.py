@@ -1,3 +1,4 @@
+# Exercised by tests/test_safety_joint_velocity.py
 """`JointVelocityGuard`: the joint-velocity command path of `robot/safety.py` (LILA's action space).
 
 A joint-velocity command q_dot (7,) rad/s, held for one control period T, must meet every limit

@@ -110,8 +110,9 @@ def _why_not_ours(target: Path, kind: str, legacy_files: frozenset[str]) -> str 
     return None
 
 
-def check_output_folder(target: Path, kind: str, *, replace: bool = False, inputs: Iterable[Path] = (),
-                        legacy_files: Iterable[str] = ()) -> None:
+def check_output_folder(
+    target: Path, kind: str, *, replace: bool = False, inputs: Iterable[Path] = (), legacy_files: Iterable[str] = ()
+) -> None:
     """Everything `atomic_directory` checks before it starts, for callers that validate before long work.
 
     `target` must not overlap `inputs` or the current folder (`require_outside`), must not be a
@@ -127,7 +128,9 @@ def check_output_folder(target: Path, kind: str, *, replace: bool = False, input
             raise UserInputError(f"{target} already exists; choose a new output folder or remove it first")
         reason = _why_not_ours(target, kind, frozenset(legacy_files))
         if reason is not None:
-            raise UserInputError(f"{target} cannot be replaced: {reason}; it was left untouched, so choose another output folder or remove it yourself")
+            raise UserInputError(
+                f"{target} cannot be replaced: {reason}; it was left untouched, so choose another output folder or remove it yourself"
+            )
     require_writable_parent(target)
 
 
@@ -179,13 +182,17 @@ def remove_stale_staging(parent: Path) -> list[Path]:
 
 def _write_marker(folder: Path, kind: str) -> None:
     entries = sorted(name for name in _entries(folder) if name != STAGING_LOCK)
-    write_json_atomic(folder / MARKER_FILE, {"format": MARKER_FORMAT, "kind": kind, "created_by": f"lilac-robot {__version__}", "entries": entries})
+    write_json_atomic(
+        folder / MARKER_FILE, {"format": MARKER_FORMAT, "kind": kind, "created_by": f"lilac-robot {__version__}", "entries": entries}
+    )
 
 
 def _commit(staging: Path, target: Path, kind: str, legacy_files: frozenset[str], replace: bool) -> None:
     """Move the complete `staging` folder to `target` (module docstring, "Commit")."""
-    appeared = UserInputError(f"{target} appeared while this output was being written (another lilac-robot process?); "
-                              "it was left untouched, so choose another output folder")
+    appeared = UserInputError(
+        f"{target} appeared while this output was being written (another lilac-robot process?); "
+        "it was left untouched, so choose another output folder"
+    )
     if os.path.lexists(target) and not replace:
         raise appeared
     if os.path.lexists(target):
@@ -218,8 +225,9 @@ def _commit(staging: Path, target: Path, kind: str, legacy_files: frozenset[str]
 
 
 @contextlib.contextmanager
-def atomic_directory(target: Path, kind: str, *, replace: bool = False, inputs: Iterable[Path] = (),
-                     legacy_files: Iterable[str] = ()) -> Iterator[Path]:
+def atomic_directory(
+    target: Path, kind: str, *, replace: bool = False, inputs: Iterable[Path] = (), legacy_files: Iterable[str] = ()
+) -> Iterator[Path]:
     """Yield a fresh staging folder for `target`; on success mark it and move it into place.
 
     Everything is checked before the caller's work starts (`check_output_folder`); stale staging
@@ -254,6 +262,8 @@ def make_new_folder(target: Path, *, inputs: Iterable[Path] = ()) -> None:
     try:
         os.mkdir(target)
     except FileExistsError:
-        raise UserInputError(f"{target} already exists (another lilac-robot process may be writing it); choose a new output folder") from None
+        raise UserInputError(
+            f"{target} already exists (another lilac-robot process may be writing it); choose a new output folder"
+        ) from None
     except OSError as error:
         raise UserInputError(f"cannot create {target} ({error.strerror}); choose another output folder") from None

@@ -61,8 +61,14 @@ def worker_pool(workers: int, *, initializer: Callable[..., None], initargs: tup
         pool.join()
 
 
-def ordered_map(function: Callable[[Job], Result], jobs: Iterable[Job], *, workers: int,
-                initializer: Callable[..., None], initargs: tuple[Any, ...] = ()) -> Iterator[Result]:
+def ordered_map(
+    function: Callable[[Job], Result],
+    jobs: Iterable[Job],
+    *,
+    workers: int,
+    initializer: Callable[..., None],
+    initargs: tuple[Any, ...] = (),
+) -> Iterator[Result]:
     """`function(job)` for every job, in job order, computed by `workers` spawned processes."""
     with worker_pool(workers, initializer=initializer, initargs=initargs) as pool:
         yield from pool.imap(function, jobs)

@@ -52,7 +52,9 @@ def require_memory(needed_bytes: float, what: str, remedy: str) -> None:
     """`UserInputError` if `needed_bytes` exceed the available memory."""
     available = available_memory_bytes()
     if needed_bytes > available:
-        raise UserInputError(f"{what} needs about {needed_bytes / 1e9:.1f} GB of memory, but only {available / 1e9:.1f} GB is available; {remedy}")
+        raise UserInputError(
+            f"{what} needs about {needed_bytes / 1e9:.1f} GB of memory, but only {available / 1e9:.1f} GB is available; {remedy}"
+        )
 
 
 def require_disk(folder: Path, needed_bytes: float, what: str, remedy: str) -> None:
@@ -62,4 +64,6 @@ def require_disk(folder: Path, needed_bytes: float, what: str, remedy: str) -> N
         existing = existing.parent
     free = shutil.disk_usage(existing).free
     if needed_bytes > free:
-        raise UserInputError(f"{what} needs at least {needed_bytes / 1e9:.1f} GB of disk, but {existing} has only {free / 1e9:.1f} GB free; {remedy}")
+        raise UserInputError(
+            f"{what} needs at least {needed_bytes / 1e9:.1f} GB of disk, but {existing} has only {free / 1e9:.1f} GB free; {remedy}"
+        )

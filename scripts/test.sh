@@ -7,6 +7,7 @@ export MUJOCO_GL="${MUJOCO_GL:-egl}" HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1
 # (Only for the whole suite: with arguments, e.g. one test file, they are left to the caller.)
 if [ $# -eq 0 ]; then
   .venv/bin/ruff check lilac_robot tests scripts || { echo "ruff check failed (config in pyproject.toml)"; exit 1; }
+  .venv/bin/ruff format --check lilac_robot tests scripts || { echo "ruff format: run .venv/bin/ruff format lilac_robot tests scripts"; exit 1; }
   .venv/bin/mypy || { echo "mypy failed (config in pyproject.toml)"; exit 1; }
 fi
 .venv/bin/python -m pytest -n 2 --dist loadgroup "$@"

@@ -50,13 +50,15 @@ def test_a_rollout_labels_every_visited_state_with_the_experts_command(synthetic
     assert supervised_steps(episode).all()
 
 
-def test_rounds_add_labelled_rollouts_to_the_input_and_report_each_round(synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path) -> None:
+def test_rounds_add_labelled_rollouts_to_the_input_and_report_each_round(
+    synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path
+) -> None:
     summary = aggregate_dataset(synthetic_dataset, synthetic_run, PLAN, tmp_path / "agg", workers=1, progress=False)
     original, aggregated = read_episodes(synthetic_dataset), read_episodes(tmp_path / "agg")
     assert len(aggregated) == len(original) + 2 == summary["episodes"] and summary["aggregated"] == 2
     for before, after in zip(original, aggregated):
         np.testing.assert_array_equal(before.actions_ee_delta, after.actions_ee_delta)
-    added = aggregated[len(original):]
+    added = aggregated[len(original) :]
     assert all(e.labels == "expert" and e.intent == "pick-banana" and e.utterances for e in added)
     rounds = read_manifest(tmp_path / "agg")["aggregation"]["rounds"]
     assert [r["round"] for r in rounds] == [1, 2] and rounds == summary["rounds"]
@@ -76,30 +78,81 @@ def test_the_aggregated_data_does_not_depend_on_the_number_of_workers(synthetic_
         np.testing.assert_array_equal(a.actions_ee_delta, b.actions_ee_delta)
 
 
-@pytest.mark.parametrize(("extra", "says"), [
-    (["--rounds", "0"], "--rounds"),
-    (["--rollouts", "0"], "--rollouts"),
-    (["--users", "experts"], "user group"),
-    (["--condition", "ambiguous"], "scene condition"),
-])
-def test_bad_plans_are_refused_before_anything_is_written(synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path, extra: list[str], says: str) -> None:
-    result = subprocess.run([*LILAC, "data", "aggregate", "--data", str(synthetic_dataset), "--run", str(synthetic_run),
-                             "--out", str(tmp_path / "agg"), *extra], capture_output=True, text=True, timeout=120)
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [
+        (["--rounds", "0"], "--rounds"),
+        (["--rollouts", "0"], "--rollouts"),
+        (["--users", "experts"], "user group"),
+        (["--condition", "ambiguous"], "scene condition"),
+    ],
+)
+def test_bad_plans_are_refused_before_anything_is_written(
+    synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path, extra: list[str], says: str
+) -> None:
+    result = subprocess.run(
+        [
+            *LILAC,
+            "data",
+            "aggregate",
+            "--data",
+            str(synthetic_dataset),
+            "--run",
+            str(synthetic_run),
+            "--out",
+            str(tmp_path / "agg"),
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2 and says in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "agg").exists() and list(tmp_path.iterdir()) == []
 
 
 def test_an_output_inside_the_input_dataset_is_refused(synthetic_dataset: Path, synthetic_run: Path) -> None:
-    result = subprocess.run([*LILAC, "data", "aggregate", "--data", str(synthetic_dataset), "--run", str(synthetic_run),
-                             "--out", str(synthetic_dataset / "more")], capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [
+            *LILAC,
+            "data",
+            "aggregate",
+            "--data",
+            str(synthetic_dataset),
+            "--run",
+            str(synthetic_run),
+            "--out",
+            str(synthetic_dataset / "more"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2 and "inside" in result.stderr
     assert not (synthetic_dataset / "more").exists()
 
 
 def test_a_killed_aggregation_leaves_nothing_that_loads(synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "agg"
-    command = [*LILAC, "data", "aggregate", "--data", str(synthetic_dataset), "--run", str(synthetic_run), "--out", str(out),
-               "--rounds", "2", "--rollouts", "3", "--tasks", "pick-banana", "--workers", "1"]
+    command = [
+        *LILAC,
+        "data",
+        "aggregate",
+        "--data",
+        str(synthetic_dataset),
+        "--run",
+        str(synthetic_run),
+        "--out",
+        str(out),
+        "--rounds",
+        "2",
+        "--rollouts",
+        "3",
+        "--tasks",
+        "pick-banana",
+        "--workers",
+        "1",
+    ]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not any(tmp_path.glob(".agg.*/episodes/*.hdf5")):
@@ -110,8 +163,29 @@ def test_a_killed_aggregation_leaves_nothing_that_loads(synthetic_dataset: Path,
     assert not out.exists()
     result = subprocess.run([*LILAC, "data", "info", str(out), "--json"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
-    finished = subprocess.run([*LILAC, "data", "aggregate", "--data", str(synthetic_dataset), "--run", str(synthetic_run), "--out", str(out),
-                               "--rounds", "1", "--rollouts", "1", "--tasks", "pick-banana", "--json"], capture_output=True, text=True, timeout=600)
+    finished = subprocess.run(
+        [
+            *LILAC,
+            "data",
+            "aggregate",
+            "--data",
+            str(synthetic_dataset),
+            "--run",
+            str(synthetic_run),
+            "--out",
+            str(out),
+            "--rounds",
+            "1",
+            "--rollouts",
+            "1",
+            "--tasks",
+            "pick-banana",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert finished.returncode == 0, finished.stderr
     assert json.loads(finished.stdout)["aggregated"] == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["agg"]  # the killed run's staging folder was cleaned away

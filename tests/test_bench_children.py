@@ -20,16 +20,22 @@ def test_a_baseline_folder_without_the_package_is_refused(tmp_path):
 
 
 def test_the_eval_child_runs_a_grid_with_the_given_code_and_digests_its_records():
-    plan = {"methods": ["endeff"], "tasks": ["pick-banana"], "conditions": ["nominal"], "users": ["oracle"],
-            "episodes": 1, "workers": 1, "run_dirs": {}}
+    plan = {
+        "methods": ["endeff"],
+        "tasks": ["pick-banana"],
+        "conditions": ["nominal"],
+        "users": ["oracle"],
+        "episodes": 1,
+        "workers": 1,
+        "run_dirs": {},
+    }
     first, second = run_child("eval", this_code_dir(), plan), run_child("eval", this_code_dir(), plan)
     assert first["episodes"] == 1 and first["seconds"] > 0 and not first["interrupted"]
     assert first["episodes_sha256"] == second["episodes_sha256"]  # the same code gives the same records
 
 
 def test_the_profile_child_attributes_the_episode_time_to_the_loop_parts():
-    plan = {"methods": ["endeff"], "tasks": ["pick-banana"], "conditions": ["nominal"], "users": ["oracle"],
-            "episodes": 1, "run_dirs": {}}
+    plan = {"methods": ["endeff"], "tasks": ["pick-banana"], "conditions": ["nominal"], "users": ["oracle"], "episodes": 1, "run_dirs": {}}
     result = run_child("profile", this_code_dir(), plan)
     parts = result["categories_cpu_s"]
     assert result["not_instrumented"] == []

@@ -16,7 +16,7 @@ from lilac_robot.console.browser import CHROMIUM
 def _bench(capsys: pytest.CaptureFixture[str], name: str) -> dict:
     assert main(["bench", name, "--quick"]) == 0
     out = capsys.readouterr().out
-    return json.loads(out[out.index("{\n"):])  # viser prints its banner before the result
+    return json.loads(out[out.index("{\n") :])  # viser prints its banner before the result
 
 
 def test_models_trains_decodes_and_corrects(capsys: pytest.CaptureFixture[str]) -> None:

@@ -29,7 +29,10 @@ from lilac_robot.teleop.replay import replay_session
 from lilac_robot.data.expert import ScriptedExpert
 from lilac_robot.users.decisions import best_joystick, progress, twist_weights
 
-pytestmark = [pytest.mark.xdist_group("browser"), pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium (scripts/setup.sh installs it)")]
+pytestmark = [
+    pytest.mark.xdist_group("browser"),
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium (scripts/setup.sh installs it)"),
+]
 
 # 5 Hz: the page (its script, viser's 50 ms throttle, a busy software-rendering browser) delivers
 # most inputs within a control period.
@@ -70,7 +73,12 @@ def artifacts(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("console-run") / "lilac"
-    train(synthetic_episodes(0, per_task=2, per_correction=2, steps=20), TrainConfig(model="lilac", epochs=3, hidden_dim=32), out, progress=False)
+    train(
+        synthetic_episodes(0, per_task=2, per_correction=2, steps=20),
+        TrainConfig(model="lilac", epochs=3, hidden_dim=32),
+        out,
+        progress=False,
+    )
     return out
 
 
@@ -133,7 +141,9 @@ def test_an_utterance_shows_its_parse_and_the_arrows_take_the_corrections_space(
     app.start_episode(EpisodeRequest("pick-banana", "lilac", seed=1))
     wait_until(lambda: app.episodes.running, what="the episode")
     say(page, INSTRUCTION)
-    wait_until(lambda: "Understood" in app.page.understood.content and "pick-banana" in app.page.understood.content, what="the instruction's parse")
+    wait_until(
+        lambda: "Understood" in app.page.understood.content and "pick-banana" in app.page.understood.content, what="the instruction's parse"
+    )
     page.get_by_text("Understood", exact=False).first.wait_for()  # the parse reached the page
     arrows_before = np.array(app.scene._arrows.points)
     count = len(steps.infos)
@@ -230,7 +240,9 @@ class ScriptedStick:
                 return np.zeros(2), presses  # the mode change is on its way
             self.cycling_from = None
         want = np.asarray(command.twist_base, dtype=float)
-        offered = {name: progress(basis.T @ best_joystick(basis, want, self.weights), want, self.weights) for name, basis in self.bases.items()}
+        offered = {
+            name: progress(basis.T @ best_joystick(basis, want, self.weights), want, self.weights) for name, basis in self.bases.items()
+        }
         best = max(offered, key=offered.get)
         unexplored = len(self.bases) < 3 and offered[label] < 0.3
         if (best != label and offered[best] > offered[label] + self.MARGIN) or unexplored:

@@ -10,7 +10,7 @@ import pytest
 
 from lilac_robot.cli import main
 from lilac_robot.console.episodes import EpisodeRequest
-from lilac_robot.console.page import teach_candidates
+from lilac_robot.console.parse_view import teach_candidates
 from lilac_robot.console.page_input import STICK_TIMEOUT_S, ConsoleInput, PageConsole, PageDevice
 from lilac_robot.control.base import ControlSpace
 from lilac_robot.errors import UserInputError
@@ -87,7 +87,11 @@ def test_translations_are_straight_arrows_and_rotations_curved_ones_turning_the_
 
 
 def test_teach_offers_the_three_closest_intents_never_stop():
-    parse = type("P", (), {"intent": "left", "closest": (Neighbour("a", "left", 0.5), Neighbour("b", "twist-left", 0.4), Neighbour("c", "left", 0.3))})()
+    parse = type(
+        "P",
+        (),
+        {"intent": "left", "closest": (Neighbour("a", "left", 0.5), Neighbour("b", "twist-left", 0.4), Neighbour("c", "left", 0.3))},
+    )()
     assert teach_candidates(parse, ("backward", "left", "right", "twist-left")) == ["left", "twist-left", "backward"]
 
 

@@ -5,7 +5,6 @@ is tested is the controller's bookkeeping (conditioning, rejection, gripper owne
 known policy makes exactly checkable.
 """
 
-
 import numpy as np
 
 from lilac_robot.control.base import UserInput
@@ -15,8 +14,6 @@ from lilac_robot.language.parser import ParseResult
 from lilac_robot.robot.base import Observation
 
 GOALS = {"go left": np.array([0.0, 0.01, 0, 0, 0, 0]), "go up": np.array([0, 0, 0.01, 0, 0, 0])}
-
-
 
 
 class GoalPolicy:

@@ -7,7 +7,6 @@ the controller's, and a fixed, known basis per intent makes them exactly checkab
 runtime is exercised in the session tests.
 """
 
-
 import numpy as np
 import pytest
 
@@ -29,8 +28,6 @@ UTTERANCES = {
 }
 
 
-
-
 class TableModel:
     """Deterministic stand-in: a fixed utterance table and a known (2, 6) basis per intent."""
 
@@ -42,7 +39,9 @@ class TableModel:
         if text in UTTERANCES:
             intent = UTTERANCES[text]
             return ParseResult(text, text, intent, 1.0, True, alpha_label(intent), "table", ())
-        return ParseResult(text, "go left", "left", 0.2, False, None, "table", (Neighbour("go left", "left", 0.2), Neighbour("go up", "up", 0.1)))
+        return ParseResult(
+            text, "go left", "left", 0.2, False, None, "table", (Neighbour("go left", "left", 0.2), Neighbour("go up", "up", 0.1))
+        )
 
     def basis(self, observation, parse):
         step = 0.01  # m per control step at full deflection

@@ -49,11 +49,24 @@ def make_episode(num_steps: int = 6, seed: int = 0, intent: str = "left") -> Epi
 
 def assert_same(a: Episode, b: Episode) -> None:
     assert (a.intent, a.source, a.control_rate_hz, a.object_names, a.seed, a.metadata) == (
-        b.intent, b.source, b.control_rate_hz, b.object_names, b.seed, b.metadata
+        b.intent,
+        b.source,
+        b.control_rate_hz,
+        b.object_names,
+        b.seed,
+        b.metadata,
     )
     assert a.utterances == b.utterances
-    for name in ("joint_positions", "ee_position", "ee_quat", "gripper_width", "gripper_command", "object_positions",
-                 "actions_ee_delta", "actions_joint_delta"):
+    for name in (
+        "joint_positions",
+        "ee_position",
+        "ee_quat",
+        "gripper_width",
+        "gripper_command",
+        "object_positions",
+        "actions_ee_delta",
+        "actions_joint_delta",
+    ):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert (a.intervention is None) == (b.intervention is None)
     np.testing.assert_array_equal(a.intervened, b.intervened)
@@ -69,8 +82,9 @@ def test_round_trip_keeps_every_field_and_the_order(tmp_path: Path):
 
 
 def test_intervention_flags_and_labels_round_trip_and_bad_ones_are_refused(tmp_path: Path):
-    flagged = dataclasses.replace(make_episode(num_steps=5), intervention=np.array([False, True, True, False, False]),
-                                  metadata={"labels": "intervention"})
+    flagged = dataclasses.replace(
+        make_episode(num_steps=5), intervention=np.array([False, True, True, False, False]), metadata={"labels": "intervention"}
+    )
     plain = make_episode(num_steps=4, seed=1)
     with EpisodeWriter(tmp_path / "ds", OBJECTS) as writer:
         flagged_path = writer.write(flagged)

@@ -15,17 +15,31 @@ from lilac_robot.evaluation.report import render_report
 def _record(method, task, success, seed=0, condition="nominal", jerk=10.0, time_s=5.0, corrections=0):
     path = np.column_stack([np.linspace(0.3, 0.5, 6), np.zeros(6), np.linspace(0.3, 0.1, 6)])
     active = np.array([False, False, True, True, False, False])
-    return EpisodeRecord(method=method, task=task, condition=condition, user="oracle", seed=seed,
-                         success=success, failure_cause=None if success else "timeout", time_s=time_s,
-                         corrections=corrections, mode_switches=2 if method == "endeff" else 0,
-                         input_jerk=jerk, path_length_m=0.2, ee_path_base=path, correction_active=active,
-                         events=[(0.0, "said 'pick up the banana'")])
+    return EpisodeRecord(
+        method=method,
+        task=task,
+        condition=condition,
+        user="oracle",
+        seed=seed,
+        success=success,
+        failure_cause=None if success else "timeout",
+        time_s=time_s,
+        corrections=corrections,
+        mode_switches=2 if method == "endeff" else 0,
+        input_jerk=jerk,
+        path_length_m=0.2,
+        ee_path_base=path,
+        correction_active=active,
+        events=[(0.0, "said 'pick up the banana'")],
+    )
 
 
 def test_summary_of_hand_made_group():
-    records = [_record("lilac", "pick-banana", True, time_s=4.0, jerk=10.0, corrections=1),
-               _record("lilac", "pick-banana", True, seed=1, time_s=6.0, jerk=20.0, corrections=2),
-               _record("lilac", "pick-banana", False, seed=2, time_s=60.0, jerk=30.0)]
+    records = [
+        _record("lilac", "pick-banana", True, time_s=4.0, jerk=10.0, corrections=1),
+        _record("lilac", "pick-banana", True, seed=1, time_s=6.0, jerk=20.0, corrections=2),
+        _record("lilac", "pick-banana", False, seed=2, time_s=60.0, jerk=30.0),
+    ]
     summary = summarise(records)
     assert summary["successes"] == 2 and summary["success_rate"] == pytest.approx(2 / 3)
     assert summary["time_s"] == pytest.approx(5.0)  # failures' 60 s excluded
@@ -39,8 +53,7 @@ def test_summary_of_hand_made_group():
 
 
 def test_results_shape_with_one_and_several_conditions():
-    records = [_record("lilac", "pick-banana", True), _record("lila", "pick-banana", False),
-               _record("lilac", "pour-cereal", True)]
+    records = [_record("lilac", "pick-banana", True), _record("lila", "pick-banana", False), _record("lilac", "pour-cereal", True)]
     single = build_results(records, {"users": "oracle"})
     assert set(single["methods"]) == {"lilac", "lila"}
     lilac = single["methods"]["lilac"]
@@ -55,8 +68,11 @@ def test_results_shape_with_one_and_several_conditions():
 
 
 def test_report_lists_every_condition_method_and_task():
-    records = [_record("lilac", "pick-banana", True), _record("endeff", "pick-banana", False),
-               _record("lilac", "pick-banana", True, condition="ambiguous")]
+    records = [
+        _record("lilac", "pick-banana", True),
+        _record("endeff", "pick-banana", False),
+        _record("lilac", "pick-banana", True, condition="ambiguous"),
+    ]
     text = render_report(build_results(records, {"users": "oracle"}), ["bars.png"])
     assert "## Condition: nominal" in text and "## Condition: ambiguous" in text
     assert "| lilac | 100% [" in text and "| endeff | 0% [" in text
@@ -80,8 +96,7 @@ def test_constant_runs_split():
 
 
 def test_figures_are_written_as_nonblank_images(tmp_path):
-    records = [_record("lilac", "pick-banana", True), _record("lila", "pick-banana", False),
-               _record("lilac", "pour-cereal", True)]
+    records = [_record("lilac", "pick-banana", True), _record("lila", "pick-banana", False), _record("lilac", "pour-cereal", True)]
     plot_trajectories(records, tmp_path / "trajectories.png")
     plot_method_bars(build_results(records, {})["methods"], tmp_path / "bars.png")
     for name in ("trajectories.png", "bars.png"):

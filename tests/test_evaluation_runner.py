@@ -51,12 +51,19 @@ def test_plan_orders_and_seeds_the_grid():
 def test_harness_output_does_not_depend_on_worker_count(tmp_path):
     results = {}
     for workers in (1, 2):
-        config = EvaluationConfig(methods=("endeff",), tasks=("pick-banana",), conditions=("nominal",), users="oracle",
-                                  episodes=2, run_dirs={}, workers=workers)  # 2 episodes: 2 workers really start
+        config = EvaluationConfig(
+            methods=("endeff",), tasks=("pick-banana",), conditions=("nominal",), users="oracle", episodes=2, run_dirs={}, workers=workers
+        )  # 2 episodes: 2 workers really start
         out = tmp_path / f"workers{workers}"
         results[workers] = run_evaluation(config, out, progress=False)
         assert sorted(p.name for p in out.iterdir()) == [
-            ".lilac-robot-output.json", "bars_nominal.png", "episodes.jsonl", "report.md", "results.json", "trajectories_nominal.png"]
+            ".lilac-robot-output.json",
+            "bars_nominal.png",
+            "episodes.jsonl",
+            "report.md",
+            "results.json",
+            "trajectories_nominal.png",
+        ]
     one, two = results[1], results[2]
     assert one["methods"]["endeff"]["success_rate"] == 1.0
     for key in ("success_rate", "input_jerk", "mode_switches", "path_length_m", "time_s"):
@@ -89,7 +96,17 @@ def test_existing_output_and_ambiguous_without_vocabulary_exit_2(tmp_path, capsy
     vocab = json.loads(load_vocabulary.__globals__["DEFAULT_VOCABULARY_PATH"].read_text())
     vocab.pop("ambiguous")
     (tmp_path / "vocab.json").write_text(json.dumps(vocab))
-    args = ["eval", "--methods", "endeff", "--condition", "ambiguous", "--vocab", str(tmp_path / "vocab.json"), "--out", str(tmp_path / "o")]
+    args = [
+        "eval",
+        "--methods",
+        "endeff",
+        "--condition",
+        "ambiguous",
+        "--vocab",
+        str(tmp_path / "vocab.json"),
+        "--out",
+        str(tmp_path / "o"),
+    ]
     assert main(args) == 2
     assert "no 'ambiguous' utterances" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()

@@ -35,8 +35,14 @@ from test_lila_import import _write_mini_lila
 
 pytestmark = pytest.mark.xdist_group("faults")  # shares the synthetic run with test_faults_files
 
-settings.register_profile("faults", derandomize=True, deadline=None, max_examples=120, database=None,
-                          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+settings.register_profile(
+    "faults",
+    derandomize=True,
+    deadline=None,
+    max_examples=120,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 
 # -- what hypothesis draws ------------------------------------------------------------------------
@@ -46,12 +52,14 @@ OUT_PATHS = PATHS[:-1]
 
 def _refused_by(check: Callable[[str], object]) -> Callable[[str], bool]:
     """A filter keeping the strings that the command's own validator `check` refuses."""
+
     def refused(text: str) -> bool:
         try:
             check(text)
         except UserInputError:
             return True
         return False
+
     return refused
 
 
@@ -87,29 +95,46 @@ def _bad_float(allowed: str) -> st.SearchStrategy[str]:
 BAD_TASKS = st.text(max_size=30).filter(_refused_by(parse_tasks))
 OPTIONS: dict[str, dict[str, st.SearchStrategy]] = {
     "generate": {
-        "--demos-per-task": _out_of(1, 10_000), "--corrections-per-intent": _out_of(0, 20_000),
-        "--utterances-per-episode": _out_of(1, 100), "--perturb": _bad_float("fraction"), "--seed": _out_of(0, 2**32 - 1),
-        "--workers": _below(1), "--tasks": BAD_TASKS, "--out": st.sampled_from(OUT_PATHS),
+        "--demos-per-task": _out_of(1, 10_000),
+        "--corrections-per-intent": _out_of(0, 20_000),
+        "--utterances-per-episode": _out_of(1, 100),
+        "--perturb": _bad_float("fraction"),
+        "--seed": _out_of(0, 2**32 - 1),
+        "--workers": _below(1),
+        "--tasks": BAD_TASKS,
+        "--out": st.sampled_from(OUT_PATHS),
     },
     "train": {
-        "--epochs": _out_of(1, 100_000), "--batch-size": _out_of(1, 1_000_000), "--hidden-dim": _out_of(1, 4096),
-        "--threads": _out_of(1, 256), "--learning-rate": _bad_float("positive"), "--weight-decay": _bad_float("non-negative"),
-        "--dart-sigma": _bad_float("non-negative"), "--val-fraction": _bad_float("fraction"), "--seed": _out_of(0, 2**32 - 1),
-        "--encoder": st.sampled_from(["", " ", "no-such-encoder", "a-file"]), "--out": st.sampled_from((*OUT_PATHS, "the-data", "inside-data")),
+        "--epochs": _out_of(1, 100_000),
+        "--batch-size": _out_of(1, 1_000_000),
+        "--hidden-dim": _out_of(1, 4096),
+        "--threads": _out_of(1, 256),
+        "--learning-rate": _bad_float("positive"),
+        "--weight-decay": _bad_float("non-negative"),
+        "--dart-sigma": _bad_float("non-negative"),
+        "--val-fraction": _bad_float("fraction"),
+        "--seed": _out_of(0, 2**32 - 1),
+        "--encoder": st.sampled_from(["", " ", "no-such-encoder", "a-file"]),
+        "--out": st.sampled_from((*OUT_PATHS, "the-data", "inside-data")),
         "--data": st.sampled_from(PATHS),
     },
     "eval": {
-        "--episodes": _out_of(1, 10_000), "--workers": _below(1), "--seed": _out_of(0, 2**32 - 1),
+        "--episodes": _out_of(1, 10_000),
+        "--workers": _below(1),
+        "--seed": _out_of(0, 2**32 - 1),
         "--methods": st.text(max_size=20).filter(_refused_by(lambda t: _choices(t, METHODS, "methods"))),
-        "--tasks": BAD_TASKS, "--users": st.text(max_size=12).filter(lambda t: t not in ("oracle", "population")),
+        "--tasks": BAD_TASKS,
+        "--users": st.text(max_size=12).filter(lambda t: t not in ("oracle", "population")),
         "--condition": st.text(max_size=20).filter(_refused_by(lambda t: _choices(t, EVALUATION_CONDITIONS, "condition"))),
         "--out": st.sampled_from((*OUT_PATHS, "inside-run")),
         "--runs": st.sampled_from(("missing", "a-file", "the-data")),
     },
     "import-lila": {"DIR": st.sampled_from(PATHS), "--out": st.sampled_from((*OUT_PATHS, "inside-lila")), "--tasks": BAD_TASKS},
     "info": {"PATH": st.sampled_from(PATHS)},
-    "plot": {"--out": st.sampled_from(("empty", "a-folder.png", "x.jpg", "under-a-file", "proc")),
-             "--intents": st.text(max_size=20).filter(_refused_by(_intents))},
+    "plot": {
+        "--out": st.sampled_from(("empty", "a-folder.png", "x.jpg", "under-a-file", "proc")),
+        "--intents": st.text(max_size=20).filter(_refused_by(_intents)),
+    },
     "parse": {"--run": st.sampled_from(("empty", "missing", "a-file", "the-data", "existing-dir"))},
 }
 
@@ -124,10 +149,20 @@ def bad_command(draw: st.DrawFn) -> tuple[str, str, str]:
 # -- turning a draw into a command line ---------------------------------------------------------
 def _path(token: str, scratch: Path, dataset: Path, run: Path, lila: Path) -> str:
     made = {
-        "empty": "", "nul": str(scratch / "a\0b"), "a-file": str(scratch / "notes.txt"), "under-a-file": str(scratch / "notes.txt" / "out"),
-        "dangling": str(scratch / "dangling"), "existing-dir": str(scratch / "mine"), "proc": "/proc/lilac-robot-test/out",
-        "missing": str(scratch / "missing"), "the-data": str(dataset), "inside-data": str(dataset / "run"), "inside-run": str(run / "results"),
-        "inside-lila": str(lila / "out"), "a-folder.png": str(scratch / "mine.png"), "x.jpg": str(scratch / "plot.jpg"),
+        "empty": "",
+        "nul": str(scratch / "a\0b"),
+        "a-file": str(scratch / "notes.txt"),
+        "under-a-file": str(scratch / "notes.txt" / "out"),
+        "dangling": str(scratch / "dangling"),
+        "existing-dir": str(scratch / "mine"),
+        "proc": "/proc/lilac-robot-test/out",
+        "missing": str(scratch / "missing"),
+        "the-data": str(dataset),
+        "inside-data": str(dataset / "run"),
+        "inside-run": str(run / "results"),
+        "inside-lila": str(lila / "out"),
+        "a-folder.png": str(scratch / "mine.png"),
+        "x.jpg": str(scratch / "plot.jpg"),
     }
     return made.get(token, token)
 
@@ -137,13 +172,77 @@ def _argv(command: str, option: str, value: str, scratch: Path, dataset: Path, r
         return _path(token, scratch, dataset, run, lila)
 
     base: dict[str, list[str]] = {
-        "generate": ["data", "generate", "--tasks", "pick-banana", "--demos-per-task", "1", "--corrections-per-intent", "0",
-                     "--utterances-per-episode", "1", "--perturb", "0", "--seed", "0", "--workers", "1", "--out", str(scratch / "nested" / "new")],
-        "train": ["train", "--model", "lilac", "--data", str(dataset), "--out", str(scratch / "nested" / "new"), "--epochs", "1", "--batch-size", "64",
-                  "--hidden-dim", "8", "--threads", "1", "--learning-rate", "0.001", "--weight-decay", "0", "--dart-sigma", "0",
-                  "--val-fraction", "0.2", "--seed", "0", "--encoder", "all-MiniLM-L6-v2", "--quiet"],
-        "eval": ["eval", "--runs", str(run), "--methods", "lilac", "--tasks", "pick-banana", "--condition", "nominal", "--users", "oracle",
-                 "--episodes", "1", "--workers", "1", "--seed", "0", "--out", str(scratch / "nested" / "new")],
+        "generate": [
+            "data",
+            "generate",
+            "--tasks",
+            "pick-banana",
+            "--demos-per-task",
+            "1",
+            "--corrections-per-intent",
+            "0",
+            "--utterances-per-episode",
+            "1",
+            "--perturb",
+            "0",
+            "--seed",
+            "0",
+            "--workers",
+            "1",
+            "--out",
+            str(scratch / "nested" / "new"),
+        ],
+        "train": [
+            "train",
+            "--model",
+            "lilac",
+            "--data",
+            str(dataset),
+            "--out",
+            str(scratch / "nested" / "new"),
+            "--epochs",
+            "1",
+            "--batch-size",
+            "64",
+            "--hidden-dim",
+            "8",
+            "--threads",
+            "1",
+            "--learning-rate",
+            "0.001",
+            "--weight-decay",
+            "0",
+            "--dart-sigma",
+            "0",
+            "--val-fraction",
+            "0.2",
+            "--seed",
+            "0",
+            "--encoder",
+            "all-MiniLM-L6-v2",
+            "--quiet",
+        ],
+        "eval": [
+            "eval",
+            "--runs",
+            str(run),
+            "--methods",
+            "lilac",
+            "--tasks",
+            "pick-banana",
+            "--condition",
+            "nominal",
+            "--users",
+            "oracle",
+            "--episodes",
+            "1",
+            "--workers",
+            "1",
+            "--seed",
+            "0",
+            "--out",
+            str(scratch / "nested" / "new"),
+        ],
         "import-lila": ["data", "import-lila", str(lila), "--out", str(scratch / "nested" / "new"), "--tasks", "all"],
         "info": ["data", "info", str(dataset)],
         "plot": ["data", "plot", str(dataset), "--out", str(scratch / "nested" / "new.png"), "--intents", "left"],
@@ -192,8 +291,9 @@ def lila(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @settings(settings.get_profile("faults"))
 @given(case=bad_command())
-def test_bad_arguments_exit_2_with_one_line_and_touch_nothing(case, synthetic_dataset: Path, synthetic_run: Path, lila: Path,
-                                                              tmp_path_factory: pytest.TempPathFactory):
+def test_bad_arguments_exit_2_with_one_line_and_touch_nothing(
+    case, synthetic_dataset: Path, synthetic_run: Path, lila: Path, tmp_path_factory: pytest.TempPathFactory
+):
     scratch = tmp_path_factory.mktemp("case")
     (scratch / "notes.txt").write_text("mine")
     (scratch / "dangling").symlink_to(scratch / "nowhere" / "x")
@@ -218,7 +318,9 @@ def test_train_force_onto_a_dataset_exits_2_and_keeps_it(synthetic_dataset: Path
     assert code == 2 and "lies inside the input" in stderr
     other = tmp_path / "E"
     shutil.copytree(synthetic_dataset, other)
-    code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(data), "--out", str(other), "--epochs", "1", "--force", "--quiet"])
+    code, stderr = _exit_code(
+        ["train", "--model", "lilac", "--data", str(data), "--out", str(other), "--epochs", "1", "--force", "--quiet"]
+    )
     assert code == 2 and "cannot be replaced" in stderr and "left untouched" in stderr
     assert _tree(data) == before and (other / "dataset.json").is_file()
 
@@ -228,27 +330,64 @@ def test_force_replaces_only_a_run_holding_nothing_else(synthetic_dataset: Path,
     shutil.copytree(synthetic_run, run)
     (run / "eval").mkdir()
     (run / "eval" / "results.json").write_text("{}")
-    code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(run), "--epochs", "1", "--force", "--quiet"])
+    code, stderr = _exit_code(
+        ["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(run), "--epochs", "1", "--force", "--quiet"]
+    )
     assert code == 2 and "'eval'" in stderr and (run / "eval" / "results.json").read_text() == "{}"
     shutil.rmtree(run / "eval")
-    code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(run), "--epochs", "1",
-                               "--hidden-dim", "8", "--force", "--quiet"])
+    code, stderr = _exit_code(
+        [
+            "train",
+            "--model",
+            "lilac",
+            "--data",
+            str(synthetic_dataset),
+            "--out",
+            str(run),
+            "--epochs",
+            "1",
+            "--hidden-dim",
+            "8",
+            "--force",
+            "--quiet",
+        ]
+    )
     assert code == 0, stderr
     assert json.loads((run / "config.json").read_text())["model"]["hidden_dim"] == 8
 
 
-def test_outputs_inside_inputs_and_the_working_folder_are_refused_before_any_work(synthetic_dataset: Path, synthetic_run: Path,
-                                                                                  tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    code, stderr = _exit_code(["eval", "--runs", str(synthetic_run), "--methods", "lilac", "--tasks", "pick-banana", "--episodes", "1",
-                               "--condition", "nominal", "--out", str(synthetic_run / "eval")])
+def test_outputs_inside_inputs_and_the_working_folder_are_refused_before_any_work(
+    synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    code, stderr = _exit_code(
+        [
+            "eval",
+            "--runs",
+            str(synthetic_run),
+            "--methods",
+            "lilac",
+            "--tasks",
+            "pick-banana",
+            "--episodes",
+            "1",
+            "--condition",
+            "nominal",
+            "--out",
+            str(synthetic_run / "eval"),
+        ]
+    )
     assert code == 2 and "lies inside the input" in stderr and not (synthetic_run / "eval").exists()
-    code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(synthetic_dataset / "runs" / "a")])
+    code, stderr = _exit_code(
+        ["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(synthetic_dataset / "runs" / "a")]
+    )
     assert code == 2 and "lies inside the input" in stderr and not (synthetic_dataset / "runs").exists()
     work = tmp_path / "work"
     shutil.copytree(synthetic_run, work)
     monkeypatch.chdir(work)
     before = _tree(work)
-    code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", ".", "--epochs", "1", "--force", "--quiet"])
+    code, stderr = _exit_code(
+        ["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", ".", "--epochs", "1", "--force", "--quiet"]
+    )
     assert code == 2 and "folder you are working in" in stderr and _tree(work) == before
 
 
@@ -287,8 +426,15 @@ def _eager_deal(plan: GenerationPlan) -> list[tuple[str, int, tuple[str, ...]]]:
     return [(task, d, tuple(c)) for (task, d), c in zip(demos, assigned, strict=True)]
 
 
-@pytest.mark.parametrize("tasks", [("pick-cereal",), ("pour-coffee", "pick-banana"), ("pour-cereal", "pour-coffee", "pick-cereal"),
-                                   ("pick-banana", "pick-fruit-basket", "pick-cereal", "pour-cereal", "pour-coffee")])
+@pytest.mark.parametrize(
+    "tasks",
+    [
+        ("pick-cereal",),
+        ("pour-coffee", "pick-banana"),
+        ("pour-cereal", "pour-coffee", "pick-cereal"),
+        ("pick-banana", "pick-fruit-basket", "pick-cereal", "pour-cereal", "pour-coffee"),
+    ],
+)
 def test_the_lazy_plan_deals_exactly_as_the_full_one(tasks: tuple[str, ...]):
     for demos in (1, 2, 3, 7):
         for corrections in (0, 1, 2, 5, 13, 41):
@@ -297,8 +443,22 @@ def test_the_lazy_plan_deals_exactly_as_the_full_one(tasks: tuple[str, ...]):
 
 
 def test_more_workers_than_jobs_are_capped_with_a_note(tmp_path: Path):
-    result = _cli("data", "generate", "--tasks", "pick-banana", "--demos-per-task", "1", "--corrections-per-intent", "0",
-                  "--utterances-per-episode", "1", "--workers", "64", "--out", str(tmp_path / "d"))
+    result = _cli(
+        "data",
+        "generate",
+        "--tasks",
+        "pick-banana",
+        "--demos-per-task",
+        "1",
+        "--corrections-per-intent",
+        "0",
+        "--utterances-per-episode",
+        "1",
+        "--workers",
+        "64",
+        "--out",
+        str(tmp_path / "d"),
+    )
     assert result.returncode == 0, result.stderr
     assert "starting 1 worker(s), not 64" in result.stderr
     assert len(read_episodes(tmp_path / "d")) == 1
@@ -328,8 +488,24 @@ def test_train_with_an_empty_encoder_or_a_diverging_learning_rate_writes_no_run(
     assert code == 2 and "--encoder" in stderr
     code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(out), "--learning-rate", "inf"])
     assert code == 2 and "--learning-rate must be a finite positive number" in stderr
-    code, stderr = _exit_code(["train", "--model", "lilac", "--data", str(synthetic_dataset), "--out", str(out), "--learning-rate", "1e30",
-                               "--epochs", "3", "--hidden-dim", "8", "--quiet"])
+    code, stderr = _exit_code(
+        [
+            "train",
+            "--model",
+            "lilac",
+            "--data",
+            str(synthetic_dataset),
+            "--out",
+            str(out),
+            "--learning-rate",
+            "1e30",
+            "--epochs",
+            "3",
+            "--hidden-dim",
+            "8",
+            "--quiet",
+        ]
+    )
     assert code == 2 and "training diverged" in stderr and "no run was written" in stderr
     assert list(tmp_path.iterdir()) == []
 
@@ -350,8 +526,25 @@ def test_a_folder_a_starting_writer_left_is_not_called_foreign(tmp_path: Path):
 
 def test_the_loser_of_two_concurrent_generates_is_told_the_folder_is_taken(tmp_path: Path):
     out = tmp_path / "d"
-    args = [sys.executable, "-m", "lilac_robot.cli", "data", "generate", "--tasks", "pick-banana", "--demos-per-task", "1",
-            "--corrections-per-intent", "0", "--utterances-per-episode", "1", "--workers", "1", "--out", str(out)]
+    args = [
+        sys.executable,
+        "-m",
+        "lilac_robot.cli",
+        "data",
+        "generate",
+        "--tasks",
+        "pick-banana",
+        "--demos-per-task",
+        "1",
+        "--corrections-per-intent",
+        "0",
+        "--utterances-per-episode",
+        "1",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    ]
     first, second = (subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True) for _ in range(2))
     results = [(p.wait(timeout=120), p.communicate()[1]) for p in (first, second)]
     assert sorted(code for code, _ in results) == [0, 2], results

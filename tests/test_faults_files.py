@@ -45,28 +45,40 @@ def run(synthetic_run: Path) -> Path:
 
 # -- episode files -------------------------------------------------------------------------------
 
+
 def _replace(key: str, data: np.ndarray) -> Callable[[h5py.File], None]:
     def edit(handle: h5py.File) -> None:
         del handle[key]
         handle[key] = data
+
     return edit
 
 
 def _set(key: str, index: tuple[int, ...], value: float) -> Callable[[h5py.File], None]:
     def edit(handle: h5py.File) -> None:
         handle[key][index] = value
+
     return edit
 
 
 def _attr(name: str, value: object) -> Callable[[h5py.File], None]:
     def edit(handle: h5py.File) -> None:
         handle.attrs[name] = value
+
     return edit
 
 
 def _zero_steps(handle: h5py.File) -> None:
-    for key in ("obs/joint_positions", "obs/ee_position_base", "obs/ee_quat_base", "obs/gripper_width", "obs/object_positions_base",
-                "actions/ee_delta", "actions/joint_delta", "actions/gripper_command"):
+    for key in (
+        "obs/joint_positions",
+        "obs/ee_position_base",
+        "obs/ee_quat_base",
+        "obs/gripper_width",
+        "obs/object_positions_base",
+        "actions/ee_delta",
+        "actions/joint_delta",
+        "actions/gripper_command",
+    ):
         shape = (0, *handle[key].shape[1:])
         del handle[key]
         handle.create_dataset(key, shape=shape, dtype="f8")
@@ -106,7 +118,10 @@ EPISODE_CORRUPTIONS: dict[str, tuple[Callable[[h5py.File], None], str]] = {
     "zero steps": (_zero_steps, "0 steps"),
     "control rate inf": (_attr("control_rate_hz", np.inf), "control rate"),
     "control rate complex": (_attr("control_rate_hz", np.complex128(10 + 1j)), "control_rate_hz"),
-    "complex joint positions": (lambda h: _replace("obs/joint_positions", h["obs/joint_positions"][()].astype(complex))(h), "obs/joint_positions"),
+    "complex joint positions": (
+        lambda h: _replace("obs/joint_positions", h["obs/joint_positions"][()].astype(complex))(h),
+        "obs/joint_positions",
+    ),
     "string positions": (_replace("obs/ee_position_base", np.array([b"a", b"b"])), "obs/ee_position_base"),
     "0-d actions": (_replace("actions/joint_delta", np.array(1.0)), "actions/joint_delta"),
     "string alphas": (_replace("language/alpha", np.array([b"x"])), "language/alpha"),
@@ -163,11 +178,13 @@ def test_a_garbage_or_truncated_episode_file_is_one_sentence(dataset: Path, tmp_
 
 # -- runs ----------------------------------------------------------------------------------------
 
+
 def _edit_weights(name: str, value: float) -> Callable[[Path], None]:
     def edit(run_dir: Path) -> None:
         state = load_file(str(run_dir / "weights.safetensors"))
         state[name][0] = value
         save_file(state, str(run_dir / "weights.safetensors"))
+
     return edit
 
 
@@ -176,6 +193,7 @@ def _edit_json(file: str, change: Callable[[dict], None]) -> Callable[[Path], No
         value = json.loads((run_dir / file).read_text())
         change(value)
         (run_dir / file).write_text(json.dumps(value))  # json.dumps writes NaN and Infinity as bare tokens
+
     return edit
 
 
@@ -194,6 +212,7 @@ def _nan_embedding(run_dir: Path) -> None:
 def _set_item(key: str, index: int, value: float) -> Callable[[dict], None]:
     def change(value_dict: dict) -> None:
         value_dict[key][index] = value
+
     return change
 
 
@@ -216,7 +235,9 @@ RUN_CORRUPTIONS: dict[str, tuple[Callable[[Path], None], str]] = {
 
 
 @pytest.mark.parametrize("case", sorted(RUN_CORRUPTIONS))
-def test_a_damaged_run_is_refused_on_load_naming_the_file_and_field(run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str):
+def test_a_damaged_run_is_refused_on_load_naming_the_file_and_field(
+    run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+):
     edit, field = RUN_CORRUPTIONS[case]
     broken = tmp_path / "run"
     shutil.copytree(run, broken)
@@ -226,8 +247,22 @@ def test_a_damaged_run_is_refused_on_load_naming_the_file_and_field(run: Path, t
     assert field in str(refused.value) and str(broken) in str(refused.value), str(refused.value)
     code, err = _cli(capsys, "parse", "--run", str(broken), "go left")
     assert code == 2 and field in err
-    code, err = _cli(capsys, "eval", "--runs", str(broken), "--methods", "lilac", "--tasks", "pick-banana", "--episodes", "1",
-                     "--condition", "nominal", "--out", str(tmp_path / "results"))
+    code, err = _cli(
+        capsys,
+        "eval",
+        "--runs",
+        str(broken),
+        "--methods",
+        "lilac",
+        "--tasks",
+        "pick-banana",
+        "--episodes",
+        "1",
+        "--condition",
+        "nominal",
+        "--out",
+        str(tmp_path / "results"),
+    )
     assert code == 2 and field in err and not (tmp_path / "results").exists()
 
 
@@ -241,6 +276,7 @@ def test_an_unknown_model_kind_is_not_blamed_on_the_callers_kinds(run: Path, tmp
 
 
 # -- LILA pickles ---------------------------------------------------------------------------------
+
 
 class _Reduce:
     """Pickles as `function(*arguments)` (and BUILD `state`), without ever calling it here."""
@@ -261,15 +297,21 @@ PICKLE_CORRUPTIONS: dict[str, tuple[object, str]] = {
     "a state of strings": ([_STATE, ["0.1"] * 21], "a list of 21 items"),
     "a step list memory bomb": ([_STATE] * 200_001, "200001 entries"),
     "an array allocated huge at once": ([_STATE, _Reduce(multiarray._reconstruct, (np.ndarray, (10**12,), b"b"))], "larger than"),
-    "an array with a huge stated shape": ([_STATE, _Reduce(multiarray._reconstruct, (np.ndarray, (0,), b"b"),
-                                                        (1, (10**11,), np.dtype("f8"), False, b""))], "larger than"),
-    "an object array": ([_STATE, _Reduce(multiarray._reconstruct, (np.ndarray, (0,), b"b"),
-                                        (1, (10**9,), np.dtype("O"), False, [1]))], "Python objects"),
+    "an array with a huge stated shape": (
+        [_STATE, _Reduce(multiarray._reconstruct, (np.ndarray, (0,), b"b"), (1, (10**11,), np.dtype("f8"), False, b""))],
+        "larger than",
+    ),
+    "an object array": (
+        [_STATE, _Reduce(multiarray._reconstruct, (np.ndarray, (0,), b"b"), (1, (10**9,), np.dtype("O"), False, [1]))],
+        "Python objects",
+    ),
 }
 
 
 @pytest.mark.parametrize("case", sorted(PICKLE_CORRUPTIONS))
-def test_a_hostile_lila_pickle_of_allowed_globals_is_refused_before_it_allocates(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str):
+def test_a_hostile_lila_pickle_of_allowed_globals_is_refused_before_it_allocates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+):
     content, expected = PICKLE_CORRUPTIONS[case]
     lila = tmp_path / "lila"
     _write_mini_lila(lila)

@@ -28,8 +28,9 @@ pytestmark = pytest.mark.xdist_group("faults-kills")  # one worker at a time: th
 
 def _lilac(*args: str) -> subprocess.Popen[str]:
     """`lilac ARGS` in its own process group (so a kill takes its worker processes too)."""
-    return subprocess.Popen([sys.executable, "-m", "lilac_robot.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "lilac_robot.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
 
 
 def _kill_when(process: subprocess.Popen[str], ready: Callable[[], bool], extra_delay_s: float, timeout_s: float = 120) -> bool:
@@ -57,7 +58,18 @@ def _files(folder: Path) -> dict[str, bytes]:
 
 
 def test_killed_generate_keeps_its_episodes_says_incomplete_and_resume_completes_it(tmp_path: Path):
-    plan = ["--tasks", "pick-banana", "--demos-per-task", "2", "--corrections-per-intent", "2", "--utterances-per-episode", "2", "--seed", "3"]
+    plan = [
+        "--tasks",
+        "pick-banana",
+        "--demos-per-task",
+        "2",
+        "--corrections-per-intent",
+        "2",
+        "--utterances-per-episode",
+        "2",
+        "--seed",
+        "3",
+    ]
     reference = _lilac("data", "generate", *plan, "--workers", "1", "--out", str(tmp_path / "reference"))
     killed_out = tmp_path / "killed"
     rng = random.Random(11)
@@ -73,11 +85,17 @@ def test_killed_generate_keeps_its_episodes_says_incomplete_and_resume_completes
     for survivor, original in zip(survivors, expected, strict=False):
         assert_same(survivor, original)
     assert not is_complete(read_manifest(killed_out))
-    info = subprocess.run([sys.executable, "-m", "lilac_robot.cli", "data", "info", "--json", str(killed_out)], capture_output=True, text=True)
+    info = subprocess.run(
+        [sys.executable, "-m", "lilac_robot.cli", "data", "info", "--json", str(killed_out)], capture_output=True, text=True
+    )
     assert info.returncode == 0 and '"complete": false' in info.stdout
 
-    resumed = subprocess.run([sys.executable, "-m", "lilac_robot.cli", "data", "generate", "--resume", "--workers", "1", "--out", str(killed_out)],
-                             capture_output=True, text=True, timeout=180)
+    resumed = subprocess.run(
+        [sys.executable, "-m", "lilac_robot.cli", "data", "generate", "--resume", "--workers", "1", "--out", str(killed_out)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert resumed.returncode == 0, resumed.stderr
     completed = read_episodes(killed_out)
     assert len(completed) == len(expected)
@@ -94,8 +112,21 @@ def test_killed_train_never_leaves_a_run_and_never_costs_the_one_it_replaces(syn
     train(read_episodes(dataset), TrainConfig(model="lilac", epochs=1, hidden_dim=16), runs / "lilac", progress=False)
     before = _files(runs / "lilac")
     rng = random.Random(5)
-    process = _lilac("train", "--model", "lilac", "--data", str(dataset), "--out", str(runs / "lilac"), "--force",
-                     "--epochs", "100000", "--hidden-dim", "16", "--quiet")
+    process = _lilac(
+        "train",
+        "--model",
+        "lilac",
+        "--data",
+        str(dataset),
+        "--out",
+        str(runs / "lilac"),
+        "--force",
+        "--epochs",
+        "100000",
+        "--hidden-dim",
+        "16",
+        "--quiet",
+    )
     in_training = lambda: any((staging / "metrics.json").exists() for staging in _staging(runs, "lilac"))  # noqa: E731
     assert _kill_when(process, in_training, rng.uniform(0.0, 1.0))  # in the first epochs
     assert _files(runs / "lilac") == before, "the run --force would have replaced is intact, and no other run appeared"
@@ -116,8 +147,12 @@ def test_killed_import_lila_leaves_nothing_that_loads_and_the_next_import_cleans
         assert _staging(tmp_path, "lila")
     else:
         assert len(read_episodes(out)) == 225  # it finished first: a whole dataset
-    second = subprocess.run([sys.executable, "-m", "lilac_robot.cli", "data", "import-lila", str(lila_dir), "--out", str(tmp_path / "again")],
-                            capture_output=True, text=True, timeout=120)
+    second = subprocess.run(
+        [sys.executable, "-m", "lilac_robot.cli", "data", "import-lila", str(lila_dir), "--out", str(tmp_path / "again")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert second.returncode == 0, second.stderr
     assert not _staging(tmp_path, "lila"), "the killed import's staging folder is gone"
     assert len(read_episodes(tmp_path / "again")) == 225
@@ -126,8 +161,21 @@ def test_killed_import_lila_leaves_nothing_that_loads_and_the_next_import_cleans
 def test_killed_eval_writes_no_results_folder(tmp_path: Path):
     rng = random.Random(3)
     out = tmp_path / "results"
-    process = _lilac("eval", "--methods", "endeff", "--tasks", "pick-banana", "--condition", "nominal", "--episodes", "4",
-                     "--workers", "2", "--out", str(out))
+    process = _lilac(
+        "eval",
+        "--methods",
+        "endeff",
+        "--tasks",
+        "pick-banana",
+        "--condition",
+        "nominal",
+        "--episodes",
+        "4",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+    )
     assert _kill_when(process, lambda: bool(_staging(tmp_path, "results")), rng.uniform(0.5, 3.0))
     assert not out.exists()
     leftover = _staging(tmp_path, "results")

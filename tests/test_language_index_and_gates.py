@@ -121,7 +121,13 @@ def test_table_gate_looks_up_the_exemplar_then_falls_back(tmp_path: Path, traini
 
 @pytest.mark.parametrize(
     ("raw", "reason"),
-    [("", "empty"), ("   \t\n ", "empty"), ("x" * (MAX_UTTERANCE_CHARS + 1), "long"), ("\x00\x01\x02\x03\x04abc", "binary"), (b"bytes", "text")],
+    [
+        ("", "empty"),
+        ("   \t\n ", "empty"),
+        ("x" * (MAX_UTTERANCE_CHARS + 1), "long"),
+        ("\x00\x01\x02\x03\x04abc", "binary"),
+        (b"bytes", "text"),
+    ],
 )
 def test_screening_refuses_with_a_reason(raw: object, reason: str) -> None:
     screened = screen_utterance(raw)

@@ -118,6 +118,8 @@ def test_missing_endpoint_configuration_is_one_sentence(monkeypatch: pytest.Monk
         OpenAICompatibleBackend()
 
 
-@pytest.mark.parametrize(("reply", "alpha"), [("instruction", 1.0), ("Correction.", 0.0), ("in between", 0.5), ("IN-BETWEEN", 0.5), ("maybe", None), ("", None)])
+@pytest.mark.parametrize(
+    ("reply", "alpha"), [("instruction", 1.0), ("Correction.", 0.0), ("in between", 0.5), ("IN-BETWEEN", 0.5), ("maybe", None), ("", None)]
+)
 def test_parse_answer(reply: str, alpha: float | None) -> None:
     assert parse_answer(reply) == alpha

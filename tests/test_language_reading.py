@@ -42,7 +42,17 @@ def _accepted_as(text: str, intent: str) -> bool:
 
 def _variants(phrase: str) -> list[str]:
     """Case and punctuation variants of a phrase."""
-    return [phrase, phrase.upper(), phrase.capitalize() + "!", f"{phrase}.", f"{phrase}!!!", f"...{phrase}...", f"please, {phrase}", f"{phrase} now", f"  {phrase.title()}  ?"]
+    return [
+        phrase,
+        phrase.upper(),
+        phrase.capitalize() + "!",
+        f"{phrase}.",
+        f"{phrase}!!!",
+        f"...{phrase}...",
+        f"please, {phrase}",
+        f"{phrase} now",
+        f"  {phrase.title()}  ?",
+    ]
 
 
 STOPS = [
@@ -203,7 +213,22 @@ def test_tokens_join_hyphens_split_contractions_and_cut_clauses() -> None:
     assert words == ["do", "not", "go", "counterclockwise", None, "the", "cup", "estop", None, "ok", None]
 
 
-BIDI = ["\u202a", "\u202b", "\u202c", "\u202d", "\u202e", "\u2066", "\u2067", "\u2068", "\u2069", "\u200e", "\u200f", "\u061c", "\u200b", "\ufeff"]
+BIDI = [
+    "\u202a",
+    "\u202b",
+    "\u202c",
+    "\u202d",
+    "\u202e",
+    "\u2066",
+    "\u2067",
+    "\u2068",
+    "\u2069",
+    "\u200e",
+    "\u200f",
+    "\u061c",
+    "\u200b",
+    "\ufeff",
+]
 
 
 def test_bidirectional_controls_and_undecodable_bytes_are_removed() -> None:

@@ -33,7 +33,12 @@ from lilac_robot.users.vocabulary import load_vocabulary
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("language-safety") / "lilac"
-    train(synthetic_episodes(seed=0, per_task=5, per_correction=3, steps=20), TrainConfig(model="lilac", epochs=1, hidden_dim=16), out, progress=False)
+    train(
+        synthetic_episodes(seed=0, per_task=5, per_correction=3, steps=20),
+        TrainConfig(model="lilac", epochs=1, hidden_dim=16),
+        out,
+        progress=False,
+    )
     return out
 
 
@@ -100,7 +105,9 @@ def _bags(words: list[str], count: int, seed: int) -> list[str]:
 def test_bags_of_domain_words_are_mostly_refused(runtime, baseline) -> None:
     """Random bags of 2-7 words drawn from every packaged phrasing (seeded): the share that moves
     the arm (accepted, not a stop) before and after the rules."""
-    words = sorted({w for table in _phrasings().values() for texts in table.values() for t in texts for w in re.findall(r"[a-z']+", t.lower())})
+    words = sorted(
+        {w for table in _phrasings().values() for texts in table.values() for t in texts for w in re.findall(r"[a-z']+", t.lower())}
+    )
     bags = _bags(words, 200, seed=11)
     moves = lambda parser: np.mean([(r := parser.parse(bag)).accepted and r.intent != STOP_INTENT for bag in bags])  # noqa: E731
     before, after = moves(baseline), moves(runtime)
@@ -112,7 +119,9 @@ def test_bags_of_domain_words_are_mostly_refused(runtime, baseline) -> None:
 def test_lilac_parse_prints_utf8_json_for_any_bytes(run_dir: Path) -> None:
     env = {**os.environ, "PYTHONIOENCODING": "latin-1"}  # a terminal that cannot show most of Unicode
     arguments = [b"stop", b"go le\xff\xfeft", "go \u202eleft\u202c 左".encode(), b"\x80\x81\x82\x83", b"not left"]
-    result = subprocess.run([sys.executable, "-m", "lilac_robot.cli", "parse", "--run", str(run_dir), *arguments], capture_output=True, env=env, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-m", "lilac_robot.cli", "parse", "--run", str(run_dir), *arguments], capture_output=True, env=env, timeout=300
+    )
     assert result.returncode == 0, result.stderr.decode("utf-8", "replace")
     lines = [json.loads(line) for line in result.stdout.decode("utf-8").splitlines()]  # strict UTF-8
     assert [line["intent"] for line in lines][:1] == ["stop"] and lines[0]["accepted"]

@@ -24,7 +24,12 @@ PHRASE = "could you scoot it leftwards a smidge"
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("runs") / "lilac"
-    train(synthetic_episodes(0, per_task=2, per_correction=2, steps=20), TrainConfig(model="lilac", epochs=3, hidden_dim=32), out, progress=False)
+    train(
+        synthetic_episodes(0, per_task=2, per_correction=2, steps=20),
+        TrainConfig(model="lilac", epochs=3, hidden_dim=32),
+        out,
+        progress=False,
+    )
     return out
 
 

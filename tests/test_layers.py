@@ -106,7 +106,9 @@ def test_no_module_imports_its_own_layer_or_a_higher_one() -> None:
         ("from ..robot.sim import SimRobot\n", "lilac_robot.robot.sim"),
     ],
 )
-def test_the_reader_sees_lazy_package_and_relative_imports(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, source: str, expected: str) -> None:
+def test_the_reader_sees_lazy_package_and_relative_imports(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, source: str, expected: str
+) -> None:
     """The checker itself: a world module importing robot in each way is reported as upward."""
     package = tmp_path / "lilac_robot"
     (package / "world").mkdir(parents=True)
@@ -117,3 +119,16 @@ def test_the_reader_sees_lazy_package_and_relative_imports(tmp_path: Path, monke
     assert expected in [name for _, name in imported_modules(module)]
     problems = upward_imports({"world": 4, "robot": 5})
     assert len(problems) == 1 and "world (layer 4) imports lilac_robot.robot" in problems[0]
+
+
+MAX_MODULE_LINES = 400
+
+
+def test_no_module_of_the_package_exceeds_400_lines() -> None:
+    """One concept per module: a module that grows past 400 lines is split (issue 14's rule)."""
+    too_long = {
+        str(path.relative_to(REPO_ROOT)): lines
+        for path in sorted(PACKAGE_ROOT.rglob("*.py"))
+        if (lines := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+    }
+    assert not too_long, f"modules over {MAX_MODULE_LINES} lines: {too_long}"

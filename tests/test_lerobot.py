@@ -32,8 +32,27 @@ pytestmark = pytest.mark.xdist_group("mujoco-generate")
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("sim") / "data"
-    assert main(["data", "generate", "--tasks", "pick-banana", "--demos-per-task", "1", "--corrections-per-intent", "1",
-                 "--utterances-per-episode", "2", "--workers", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "data",
+                "generate",
+                "--tasks",
+                "pick-banana",
+                "--demos-per-task",
+                "1",
+                "--corrections-per-intent",
+                "1",
+                "--utterances-per-episode",
+                "2",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -116,7 +135,13 @@ def test_round_trip_gives_the_same_arrays(dataset: Path, dtype: str, tmp_path: P
     assert len(original) == len(back)
     for before, after in zip(original, back, strict=True):
         assert (after.intent, after.source, after.seed, after.control_rate_hz, after.utterances, after.metadata) == (
-            before.intent, before.source, before.seed, before.control_rate_hz, before.utterances, before.metadata)
+            before.intent,
+            before.source,
+            before.seed,
+            before.control_rate_hz,
+            before.utterances,
+            before.metadata,
+        )
         for name in PER_STEP_ROW_SHAPES:
             expected = getattr(before, name)
             if dtype == "float32":  # every number rounded to float32 once, nothing else
@@ -134,7 +159,9 @@ def test_a_foreign_franka_dataset_gets_fk_poses_and_derived_actions(dataset: Pat
     frames = frames.append_column("observation.state", pa.FixedSizeListArray.from_arrays(pa.array(joints.reshape(-1), pa.float32()), 7))
     pq.write_table(frames, foreign / "data/chunk-000/file-000.parquet")
     meta = pq.read_table(foreign / "meta/episodes/chunk-000/file-000.parquet")
-    pq.write_table(meta.select([c for c in meta.column_names if not c.startswith("lilac/")]), foreign / "meta/episodes/chunk-000/file-000.parquet")
+    pq.write_table(
+        meta.select([c for c in meta.column_names if not c.startswith("lilac/")]), foreign / "meta/episodes/chunk-000/file-000.parquet"
+    )
     info = json.loads((foreign / "meta/info.json").read_text())
     info["features"] = {k: v for k, v in info["features"].items() if k in frames.column_names}
     info["features"]["observation.state"] = {"dtype": "float32", "shape": [7], "names": None}
@@ -146,7 +173,22 @@ def test_a_foreign_franka_dataset_gets_fk_poses_and_derived_actions(dataset: Pat
 
     assert main(["data", "import-lerobot", str(foreign), "--out", str(tmp_path / "nope"), "--intent-map", str(intent_map)]) == 2
     assert not (tmp_path / "nope").exists()  # no joint names and no --joint-columns
-    assert main(["data", "import-lerobot", str(foreign), "--out", str(tmp_path / "back"), "--intent-map", str(intent_map), "--joint-columns", "0:7"]) == 0
+    assert (
+        main(
+            [
+                "data",
+                "import-lerobot",
+                str(foreign),
+                "--out",
+                str(tmp_path / "back"),
+                "--intent-map",
+                str(intent_map),
+                "--joint-columns",
+                "0:7",
+            ]
+        )
+        == 0
+    )
     back = read_episodes(tmp_path / "back")
     for before, after in zip(source, back, strict=True):
         assert after.source == "lerobot-import" and after.intent == before.intent and after.seed is None

@@ -124,8 +124,11 @@ def test_real_lila_object_estimates_agree_within_their_task(lila_dir: Path):
     episodes = convert_lila(read_lila(lila_dir))
     for task in TASK_IDS:
         carried = TRACKED_OBJECTS.index(TASK_SPECS[task].carried)
-        grasped = [e.object_positions[0, carried] for e in episodes if e.intent == task
-                   and e.metadata["object_position_methods"][TASK_SPECS[task].carried] == "grasp"]
+        grasped = [
+            e.object_positions[0, carried]
+            for e in episodes
+            if e.intent == task and e.metadata["object_position_methods"][TASK_SPECS[task].carried] == "grasp"
+        ]
         assert len(grasped) >= 10, task
         spread = np.linalg.norm(np.stack(grasped) - np.median(grasped, axis=0), axis=1)
         assert np.max(spread) <= 0.10 and np.median(spread) < 0.05, task

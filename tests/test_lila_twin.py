@@ -30,8 +30,22 @@ def _lilac(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("replay") / "data"
-    done = _lilac("data", "generate", "--tasks", "pick-banana,pour-coffee", "--demos-per-task", "1", "--corrections-per-intent", "1",
-                  "--utterances-per-episode", "1", "--workers", "1", "--out", str(out))
+    done = _lilac(
+        "data",
+        "generate",
+        "--tasks",
+        "pick-banana,pour-coffee",
+        "--demos-per-task",
+        "1",
+        "--corrections-per-intent",
+        "1",
+        "--utterances-per-episode",
+        "1",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    )
     assert done.returncode == 0, done.stderr
     return out
 

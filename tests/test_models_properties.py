@@ -16,7 +16,9 @@ def _inputs(seed: int, action_dim: int, alpha: float | None = None) -> tuple[tor
     generator = torch.Generator().manual_seed(seed)
     state = torch.randn(BATCH, STATE_DIM, generator=generator)
     language = torch.nn.functional.normalize(torch.randn(BATCH, LANGUAGE_DIM, generator=generator), dim=-1)
-    alphas = torch.tensor([0.0, 0.5, 1.0])[torch.randint(0, 3, (BATCH,), generator=generator)] if alpha is None else torch.full((BATCH,), alpha)
+    alphas = (
+        torch.tensor([0.0, 0.5, 1.0])[torch.randint(0, 3, (BATCH,), generator=generator)] if alpha is None else torch.full((BATCH,), alpha)
+    )
     action = torch.randn(BATCH, action_dim, generator=generator)
     return state, language, alphas, action
 
@@ -169,7 +171,12 @@ def test_state_vector_agrees_with_episode_states() -> None:
     states = episode_states(episode, state_features="absolute")
     for t in range(episode.num_steps):
         observation = Observation(
-            0.0, episode.joint_positions[t], np.zeros(7), episode.ee_position[t], -episode.ee_quat[t], float(episode.gripper_width[t]),
+            0.0,
+            episode.joint_positions[t],
+            np.zeros(7),
+            episode.ee_position[t],
+            -episode.ee_quat[t],
+            float(episode.gripper_width[t]),
             {n: episode.object_positions[t, i] for i, n in enumerate(episode.object_names)},
         )
         # -q is the same rotation: the state must not change.

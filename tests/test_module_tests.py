@@ -61,7 +61,7 @@ def imports_of(module: str) -> frozenset[str]:
     found = references(MODULES[module])
     prefix = DYNAMIC_IMPORTS.get(module)
     if prefix is not None:
-        found.update(name for name in MODULES if name.startswith(prefix) and "." not in name[len(prefix):])
+        found.update(name for name in MODULES if name.startswith(prefix) and "." not in name[len(prefix) :])
     return frozenset(found)
 
 

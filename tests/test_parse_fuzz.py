@@ -20,7 +20,9 @@ WORDS = ["move", "the", "banana", "left", "no", "up", "basket", "pour", "cup", "
 def _random_string(rng: np.random.Generator) -> str:
     style = rng.integers(6)
     if style == 0:  # arbitrary code points, including controls and lone surrogates
-        return "".join(chr(int(c)) for c in rng.integers(0, 0x10FFFF, rng.integers(0, 40)) if not 0xD800 <= c < 0xE000 or rng.random() < 0.5)
+        return "".join(
+            chr(int(c)) for c in rng.integers(0, 0x10FFFF, rng.integers(0, 40)) if not 0xD800 <= c < 0xE000 or rng.random() < 0.5
+        )
     if style == 1:  # word salad in several languages
         return " ".join(rng.choice(WORDS, rng.integers(1, 12)))
     if style == 2:  # whitespace and punctuation only
@@ -35,7 +37,12 @@ def _random_string(rng: np.random.Generator) -> str:
 @pytest.fixture(scope="module")
 def runtime(tmp_path_factory) -> LatentActionRuntime:
     out: Path = tmp_path_factory.mktemp("fuzz") / "run"
-    train(synthetic_episodes(seed=0, per_task=3, per_correction=2, steps=10), TrainConfig(model="lilac", epochs=1, hidden_dim=16), out, progress=False)
+    train(
+        synthetic_episodes(seed=0, per_task=3, per_correction=2, steps=10),
+        TrainConfig(model="lilac", epochs=1, hidden_dim=16),
+        out,
+        progress=False,
+    )
     return LatentActionRuntime.load(out)
 
 

@@ -56,7 +56,9 @@ def test_an_episode_labelled_by_its_interventions_trains_only_on_them() -> None:
     episode = synthetic_episodes(seed=3, per_task=1, per_correction=0, steps=10)[0]
     flags = np.zeros(10, dtype=bool)
     flags[3:8] = True
-    taken_over = dataclasses.replace(episode, intervention=flags, metadata={**episode.metadata, "labels": "intervention", "perturbed_steps": [[7, 9]]})
+    taken_over = dataclasses.replace(
+        episode, intervention=flags, metadata={**episode.metadata, "labels": "intervention", "perturbed_steps": [[7, 9]]}
+    )
     assert supervised_steps(taken_over).tolist() == [i in (3, 4, 5, 6) for i in range(10)]
     relabelled = dataclasses.replace(episode, intervention=flags, metadata={**episode.metadata, "labels": "expert"})
     assert supervised_steps(relabelled).all()  # the expert labelled every state: intervention is only a note
@@ -73,7 +75,12 @@ def test_tcp_relative_features_are_object_offsets_and_agree_per_step() -> None:
     np.testing.assert_allclose(relative[:, 17:], offsets.reshape(episode.num_steps, -1), atol=1e-12)
     for t in range(episode.num_steps):
         observation = Observation(
-            0.0, episode.joint_positions[t], np.zeros(7), episode.ee_position[t], episode.ee_quat[t], float(episode.gripper_width[t]),
+            0.0,
+            episode.joint_positions[t],
+            np.zeros(7),
+            episode.ee_position[t],
+            episode.ee_quat[t],
+            float(episode.gripper_width[t]),
             {n: episode.object_positions[t, i] for i, n in enumerate(episode.object_names)},
         )
         np.testing.assert_allclose(state_vector(observation, episode.object_names, "tcp-relative"), relative[t], atol=1e-12)

@@ -36,8 +36,10 @@ from lilac_robot.models.training import TrainConfig, train
 
 pytestmark = pytest.mark.xdist_group("ray")
 
-RAY_START = ("import sys, ray._private.services as services; services.resolve_ip_for_localhost = lambda host: host; "
-             "from ray.scripts.scripts import main; sys.argv[0] = 'ray'; main()")
+RAY_START = (
+    "import sys, ray._private.services as services; services.resolve_ip_for_localhost = lambda host: host; "
+    "from ray.scripts.scripts import main; sys.argv[0] = 'ray'; main()"
+)
 PLAN = dict(methods=("endeff", "lilac"), tasks=("pick-banana",), conditions=("nominal",), users="oracle", episodes=5)  # 10 episodes
 
 
@@ -69,14 +71,29 @@ def _ray_start(*arguments: str, log: Path) -> subprocess.Popen:
     """`ray start --block ...` on 127.0.0.1 in a process group of its own (see `RAY_START`)."""
     env = {k: v for k, v in os.environ.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"} | {"RAY_USAGE_STATS_ENABLED": "0"}
     with log.open("w") as out:
-        return subprocess.Popen([sys.executable, "-c", RAY_START, "start", "--block", "--disable-usage-stats", "--num-cpus", "1",
-                                 "--node-ip-address", "127.0.0.1", *arguments],
-                                stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        return subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                RAY_START,
+                "start",
+                "--block",
+                "--disable-usage-stats",
+                "--num-cpus",
+                "1",
+                "--node-ip-address",
+                "127.0.0.1",
+                *arguments,
+            ],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
 
 
 def _wait_for_nodes(address: str, count: int, timeout_s: float = 120.0) -> None:
-    probe = ("import ray, sys; ray.init(address=sys.argv[1], logging_level='ERROR'); "
-             "print(sum(1 for n in ray.nodes() if n['Alive']))")
+    probe = "import ray, sys; ray.init(address=sys.argv[1], logging_level='ERROR'); print(sum(1 for n in ray.nodes() if n['Alive']))"
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         result = subprocess.run([sys.executable, "-c", probe, address], capture_output=True, text=True, timeout=timeout_s)
@@ -89,8 +106,13 @@ def _wait_for_nodes(address: str, count: int, timeout_s: float = 120.0) -> None:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("runs")
-    train(synthetic_episodes(seed=0, per_task=3, per_correction=2, steps=15),
-          TrainConfig(model="lilac", epochs=3, hidden_dim=16), folder / "lilac", progress=False, tensorboard=False)
+    train(
+        synthetic_episodes(seed=0, per_task=3, per_correction=2, steps=15),
+        TrainConfig(model="lilac", epochs=3, hidden_dim=16),
+        folder / "lilac",
+        progress=False,
+        tensorboard=False,
+    )
     return folder
 
 
@@ -117,8 +139,11 @@ def two_node_cluster(tmp_path_factory) -> Iterator[str]:
     logs = tmp_path_factory.mktemp("ray-logs")
     port = _free_port()
     address = f"127.0.0.1:{port}"
-    started = [_ray_start("--head", "--port", str(port), "--include-dashboard=false",
-                          "--ray-client-server-port", str(_free_port()), log=logs / "head.log")]
+    started = [
+        _ray_start(
+            "--head", "--port", str(port), "--include-dashboard=false", "--ray-client-server-port", str(_free_port()), log=logs / "head.log"
+        )
+    ]
     try:
         time.sleep(3)
         started.append(_ray_start("--address", address, log=logs / "worker.log"))
@@ -137,25 +162,64 @@ def test_local_ray_gives_the_pools_episodes_byte_for_byte(runs: Path, pool_episo
     assert len(pool_episodes.splitlines()) == 10
 
 
-def test_two_node_cluster_gives_the_pools_episodes_byte_for_byte(runs: Path, pool_episodes: bytes, two_node_cluster: str, tmp_path: Path) -> None:
+def test_two_node_cluster_gives_the_pools_episodes_byte_for_byte(
+    runs: Path, pool_episodes: bytes, two_node_cluster: str, tmp_path: Path
+) -> None:
     out = tmp_path / "cluster"
-    command = [sys.executable, "-m", "lilac_robot.cli", "eval", "--runs", str(runs), "--methods", "endeff,lilac",
-               "--tasks", "pick-banana", "--condition", "nominal", "--episodes", "5", "--executor", "ray",
-               "--address", two_node_cluster, "--out", str(out)]
+    command = [
+        sys.executable,
+        "-m",
+        "lilac_robot.cli",
+        "eval",
+        "--runs",
+        str(runs),
+        "--methods",
+        "endeff,lilac",
+        "--tasks",
+        "pick-banana",
+        "--condition",
+        "nominal",
+        "--episodes",
+        "5",
+        "--executor",
+        "ray",
+        "--address",
+        two_node_cluster,
+        "--out",
+        str(out),
+    ]
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
     assert (out / "episodes.jsonl").read_bytes() == pool_episodes
 
 
-@pytest.mark.parametrize(("arguments", "message"), [
-    (["--executor", "dask"], "--executor must be one of local, ray"),
-    (["--address", "127.0.0.1:6379"], "pass it with --executor ray"),
-    (["--executor", "ray", "--address", "no-port"], "is not HOST:PORT"),
-    (["--executor", "ray", "--address", f"127.0.0.1:{_free_port()}"], "nothing answers at --address"),
-])
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--executor", "dask"], "--executor must be one of local, ray"),
+        (["--address", "127.0.0.1:6379"], "pass it with --executor ray"),
+        (["--executor", "ray", "--address", "no-port"], "is not HOST:PORT"),
+        (["--executor", "ray", "--address", f"127.0.0.1:{_free_port()}"], "nothing answers at --address"),
+    ],
+)
 def test_bad_executor_arguments_are_one_sentence_and_write_nothing(arguments: list[str], message: str, tmp_path: Path, capsys) -> None:
     out = tmp_path / "never"
-    code = main(["eval", "--methods", "endeff", "--tasks", "pick-banana", "--episodes", "1", "--condition", "nominal", "--out", str(out), *arguments])
+    code = main(
+        [
+            "eval",
+            "--methods",
+            "endeff",
+            "--tasks",
+            "pick-banana",
+            "--episodes",
+            "1",
+            "--condition",
+            "nominal",
+            "--out",
+            str(out),
+            *arguments,
+        ]
+    )
     assert code == 2
     assert message in capsys.readouterr().err
     assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -21,7 +21,22 @@ def test_record_saves_the_demonstration_with_its_utterance_and_task_verdict(tmp_
     with attached_virtual_pad() as (sdl, handle, _):
         sdl.SDL_JoystickSetVirtualAxis(handle, 0, 32767)  # stick fully right: base -y
         sdl.SDL_JoystickUpdate()
-        code = main(["record", "--task", "pick-banana", "--out", "data", "--utterance", UTTERANCE, "--max-seconds", "0.6", "--headless", "--seed", "1"])
+        code = main(
+            [
+                "record",
+                "--task",
+                "pick-banana",
+                "--out",
+                "data",
+                "--utterance",
+                UTTERANCE,
+                "--max-seconds",
+                "0.6",
+                "--headless",
+                "--seed",
+                "1",
+            ]
+        )
     assert code == 0
     (episode,) = read_episodes(tmp_path / "data")
     assert episode.source == "teleop" and episode.intent == "pick-banana" and episode.seed == 1

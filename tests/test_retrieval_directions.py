@@ -50,8 +50,14 @@ def _evaluate(parser: UtteranceParser) -> dict:
 
 def test_opposites_are_the_four_direction_pairs() -> None:
     assert OPPOSITE_INTENT == {
-        "left": "right", "right": "left", "forward": "backward", "backward": "forward",
-        "up": "down", "down": "up", "twist-left": "twist-right", "twist-right": "twist-left",
+        "left": "right",
+        "right": "left",
+        "forward": "backward",
+        "backward": "forward",
+        "up": "down",
+        "down": "up",
+        "twist-left": "twist-right",
+        "twist-right": "twist-left",
     }
 
 
@@ -73,13 +79,19 @@ def test_matched_exemplar_belongs_to_the_chosen_intent(index, encoder) -> None:
     result = _parser(index, encoder).parse("more to the right side")
     assert result.accepted and result.intent == "right"
     assert index.intents[index.row_of(result.exemplar)] == "right"
-    assert result.similarity == pytest.approx(float(index.embeddings[index.row_of(result.exemplar)] @ encoder.encode(["more to the right side"])[0]), abs=1e-5)
+    assert result.similarity == pytest.approx(
+        float(index.embeddings[index.row_of(result.exemplar)] @ encoder.encode(["more to the right side"])[0]), abs=1e-5
+    )
     assert 0.0 < result.intent_confidence <= 1.0
 
 
 def test_the_consistency_check_refuses_a_wrong_direction_and_says_why(index, encoder) -> None:
     # A classifier that always answers "left" stands in for a wrong prediction the check must catch.
-    always_left = IntentClassifier(index.classifier.intents, np.zeros_like(index.classifier.weights), np.where(np.array(index.classifier.intents) == "left", 10.0, 0.0).astype(np.float32))
+    always_left = IntentClassifier(
+        index.classifier.intents,
+        np.zeros_like(index.classifier.weights),
+        np.where(np.array(index.classifier.intents) == "left", 10.0, 0.0).astype(np.float32),
+    )
     wrong = ExemplarIndex(index.utterances, index.intents, index.embeddings, index.threshold, index.selection, always_left)
     result = _parser(wrong, encoder).parse("a bit more to the right please")
     assert not result.accepted and result.alpha is None and "'right'" in result.reason

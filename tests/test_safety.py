@@ -61,7 +61,9 @@ class RecordingRobot:
 
     def observe(self) -> Observation:
         position, quat = tcp_pose(self.joint_positions)
-        return Observation(0.0, self.joint_positions.copy(), np.zeros(7), position, quat, 0.08, reference_joint_positions=self.reference_joint_positions)
+        return Observation(
+            0.0, self.joint_positions.copy(), np.zeros(7), position, quat, 0.08, reference_joint_positions=self.reference_joint_positions
+        )
 
     def command(self, twist_base: np.ndarray, gripper: float) -> None:
         self.received.append((twist_base, gripper))
@@ -87,7 +89,9 @@ def predicted_pose(tcp: np.ndarray, twist: np.ndarray, period_s: float) -> np.nd
 def wrist_points_base(q: np.ndarray) -> np.ndarray:
     """(M, 3) the wrist links' hull points at joint positions `q`, base frame."""
     frames = link_transforms(q)
-    return np.vstack([frames[link - 1, :3, 3] + points @ frames[link - 1, :3, :3].T for link, points in zip(WRIST_LINKS, wrist_geometry_points_link())])
+    return np.vstack(
+        [frames[link - 1, :3, 3] + points @ frames[link - 1, :3, :3].T for link, points in zip(WRIST_LINKS, wrist_geometry_points_link())]
+    )
 
 
 Bounds = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]
@@ -185,7 +189,9 @@ any_configuration = st.tuples(*(st.floats(lo, hi) for lo, hi in zip(JOINT_LOWER_
     twist=any_twist, gripper=any_gripper, configuration=any_configuration,
     reference=st.none() | any_configuration, rate=st.sampled_from([10.0, 100.0]),
 )  # fmt: skip
-def test_nothing_out_of_bounds_ever_reaches_the_backend(twist: object, gripper: object, configuration: np.ndarray, reference: np.ndarray | None, rate: float) -> None:
+def test_nothing_out_of_bounds_ever_reaches_the_backend(
+    twist: object, gripper: object, configuration: np.ndarray, reference: np.ndarray | None, rate: float
+) -> None:
     robot = RecordingRobot(control_rate_hz=rate, joint_positions=configuration, reference_joint_positions=reference)
     safety = SafetyFilter(robot)
     safety.command(twist, gripper)
@@ -205,7 +211,14 @@ def test_safe_commands_pass_unchanged(linear: np.ndarray, angular: np.ndarray, g
     safety.command(np.concatenate([linear, angular]), gripper)
     np.testing.assert_array_equal(robot.received[-1][0], np.concatenate([linear, angular]))
     assert robot.received[-1][1] == gripper
-    assert safety.counters.as_dict() == {"commands": 1, "rejected": 0, "speed_clipped": 0, "workspace_clipped": 0, "deadman_stops": 0, "joint_limit_clipped": 0}
+    assert safety.counters.as_dict() == {
+        "commands": 1,
+        "rejected": 0,
+        "speed_clipped": 0,
+        "workspace_clipped": 0,
+        "deadman_stops": 0,
+        "joint_limit_clipped": 0,
+    }
 
 
 @settings(max_examples=100, deadline=None)
@@ -327,7 +340,9 @@ def test_the_servo_reference_is_bounded_too() -> None:
     safety.command(np.array([0.0, 0.0, -0.25, 0, 0, 0]), 0.0)
     sent = robot.received[-1][0]
     inner_floor = safety.limits.workspace_min_base[2] + safety.limits.geometry_margin_m
-    assert reference_lowest + sent[2] * 0.1 == pytest.approx(reference_lowest + closing_fraction(0.1) * (inner_floor - reference_lowest), abs=1e-9)
+    assert reference_lowest + sent[2] * 0.1 == pytest.approx(
+        reference_lowest + closing_fraction(0.1) * (inner_floor - reference_lowest), abs=1e-9
+    )
     assert_within_limits(robot, safety.limits)
 
 
@@ -347,7 +362,9 @@ def test_the_servo_reference_is_bounded_too() -> None:
         ([0.1, 0, 0, 0, 0, 0], None),
     ],
 )
-def test_malformed_command_becomes_zero_velocity_with_one_logged_error(twist: object, gripper: object, caplog: pytest.LogCaptureFixture) -> None:
+def test_malformed_command_becomes_zero_velocity_with_one_logged_error(
+    twist: object, gripper: object, caplog: pytest.LogCaptureFixture
+) -> None:
     robot = RecordingRobot()
     safety = SafetyFilter(robot)
     safety.command(np.array([0.05, 0, 0, 0, 0, 0]), 1.0)  # a good command first: the gripper is closed

@@ -159,11 +159,15 @@ def tilted_hand(rate_hz: float, axis_angle_rad: float, tilt_rad: float, height_m
     axis = np.array([np.cos(axis_angle_rad), np.sin(axis_angle_rad), 0.0])
     target = rotations.multiply(rotations.from_axis_angle(axis, tilt_rad), start.ee_quat_base)
     move_to(safety, rate_hz, np.array([0.45, 0.0, height_m]), target)
-    reached = float(np.linalg.norm(rotations.rotvec(rotations.multiply(safety.observe().ee_quat_base, rotations.inverse(start.ee_quat_base)))))
+    reached = float(
+        np.linalg.norm(rotations.rotvec(rotations.multiply(safety.observe().ee_quat_base, rotations.inverse(start.ee_quat_base))))
+    )
     return robot, safety, reached
 
 
-def drive(robot: SimRobot, safety: SafetyFilter, twist: np.ndarray, seconds: float, max_tilt_rad: float = np.inf) -> tuple[float, float, float]:
+def drive(
+    robot: SimRobot, safety: SafetyFilter, twist: np.ndarray, seconds: float, max_tilt_rad: float = np.inf
+) -> tuple[float, float, float]:
     """Hold `twist` through the filter (its rotation only while the hand is tilted less than
     `max_tilt_rad` from pointing down); (smallest robot-table clearance, worst overshoot past the
     shrunk box, peak TCP speed) over every control period, m, m, m/s."""

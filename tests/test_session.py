@@ -127,7 +127,10 @@ class _LosingSource:
 
 @pytest.mark.parametrize(
     ("error", "outcome", "reason"),
-    [(InputDeviceLost("the gamepad 'pad' was disconnected"), "device-lost", "input device lost"), (KeyboardInterrupt(), "interrupted", "Ctrl-C")],
+    [
+        (InputDeviceLost("the gamepad 'pad' was disconnected"), "device-lost", "input device lost"),
+        (KeyboardInterrupt(), "interrupted", "Ctrl-C"),
+    ],
 )
 def test_lost_device_and_ctrl_c_stop_the_robot_then_end_with_a_reason(world, tmp_path, error, outcome, reason):
     robot = _robot(world)

@@ -89,7 +89,12 @@ def test_imitation_acts_after_the_instruction(runs):
     robot, _ = build_sim_robot(None, SEED, 10.0)
     controller.reset(robot.observe())
     commands = []
-    run_session(robot, controller, ScriptedInput([UserInput(), UserInput(utterance=INSTRUCTION)] + [UserInput()] * 3), on_step=lambda i: commands.append(i.command))
+    run_session(
+        robot,
+        controller,
+        ScriptedInput([UserInput(), UserInput(utterance=INSTRUCTION)] + [UserInput()] * 3),
+        on_step=lambda i: commands.append(i.command),
+    )
     robot.close()
     assert not commands[1].twist_base.any()  # the instruction applies from the next step
     assert any(c.twist_base.any() for c in commands[2:])

@@ -89,7 +89,15 @@ def test_a_stop_holds_still_until_the_stick_is_back_at_centre(runs, tmp_path, na
     controller = build_controller(name, runs)
     say_first = [] if name in ("nolang", "endeff") else [UserInput(utterance=INSTRUCTION)]
     correction = [UserInput(utterance=_left_exemplar(controller))] if name == "lilac" else []
-    script = say_first + correction + [UserInput(z=PUSH)] * 5 + [UserInput(z=PUSH, utterance="Stop!")] + [UserInput(z=PUSH)] * 6 + [UserInput(z=CENTRE)] + [UserInput(z=PUSH)] * 4
+    script = (
+        say_first
+        + correction
+        + [UserInput(z=PUSH)] * 5
+        + [UserInput(z=PUSH, utterance="Stop!")]
+        + [UserInput(z=PUSH)] * 6
+        + [UserInput(z=CENTRE)]
+        + [UserInput(z=PUSH)] * 4
+    )
     stop_at = len(say_first) + len(correction) + 5
     release_at = stop_at + 7
     steps = _session(controller, script, tmp_path, name)
@@ -122,7 +130,14 @@ def test_lilac_resumes_on_a_new_accepted_utterance_not_a_rejected_one(runs, tmp_
 
 def test_imitation_stops_and_resumes_only_on_a_new_utterance(runs, tmp_path):
     controller = build_controller("imitation", runs)
-    script = [UserInput(utterance=INSTRUCTION)] + [UserInput()] * 4 + [UserInput(utterance="halt")] + [UserInput()] * 5 + [UserInput(utterance=INSTRUCTION)] + [UserInput()] * 3
+    script = (
+        [UserInput(utterance=INSTRUCTION)]
+        + [UserInput()] * 4
+        + [UserInput(utterance="halt")]
+        + [UserInput()] * 5
+        + [UserInput(utterance=INSTRUCTION)]
+        + [UserInput()] * 3
+    )
     steps = _session(controller, script, tmp_path, "imitation")
     assert all(_moving(steps[i]) for i in range(1, 5))  # the policy acts on its own
     _assert_held(steps, 5, 11)  # the stick rests at centre all along: only an utterance releases

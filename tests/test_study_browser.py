@@ -22,7 +22,10 @@ from lilac_robot.console.browser import CHROMIUM, chromium_page, field, free_por
 from lilac_robot.study.record import StudyFolder
 from lilac_robot.teleop.log import read_session_log
 
-pytestmark = [pytest.mark.xdist_group("browser"), pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium (scripts/setup.sh installs it)")]
+pytestmark = [
+    pytest.mark.xdist_group("browser"),
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium (scripts/setup.sh installs it)"),
+]
 
 PROTOCOL = """\
 [study]
@@ -120,7 +123,13 @@ def test_the_proctor_steps_through_and_the_questionnaire_answers_land_in_the_rec
     practised = participant.read("1-endeff/practice-1")
     assert "success" not in practised and practised["measures"]["outcome"] == "finished"  # logged, not scored
     assert read_session_log(participant.log_path("1-endeff/practice-1")).header["study"]["kind"] == "practice"
-    assert sorted(p.name for p in study_path.iterdir()) == [".lilac-robot-output.json", ".lock", "participants", "protocol.toml", "study.json"]
+    assert sorted(p.name for p in study_path.iterdir()) == [
+        ".lilac-robot-output.json",
+        ".lock",
+        "participants",
+        "protocol.toml",
+        "study.json",
+    ]
 
 
 def test_a_study_interrupted_mid_trial_resumes_at_that_trial(tmp_path: Path) -> None:

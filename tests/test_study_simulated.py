@@ -99,12 +99,19 @@ def test_simulated_study_report_equals_what_its_logs_give(simulated_study: Path,
             for name in practice["episodes"]:
                 assert read_session_log(participant / f"{name}.jsonl").header["study"]["kind"] == "practice"
             trials = [_trial_from_log(path, protocol.control_rate_hz) for path in trial_logs]
-            assert all(t["header"]["study"]["simulated"] and t["header"]["controller"] == condition and t["header"]["study"]["participant"] == info["id"] for t in trials)
+            assert all(
+                t["header"]["study"]["simulated"]
+                and t["header"]["controller"] == condition
+                and t["header"]["study"]["participant"] == info["id"]
+                for t in trials
+            )
             answers = json.loads((folder / "questionnaire.json").read_text())
             assert answers["answered_by"] == "simulated rule"
             # The answers are the documented rule applied to the effort measured in the logs.
             rule_input = [{"success": t["success"], "measures": t} for t in trials]
-            assert answers["answers"] == coerce_answers(protocol.questionnaire, simulated_answers(protocol.questionnaire, rule_input, protocol.trial_s))
+            assert answers["answers"] == coerce_answers(
+                protocol.questionnaire, simulated_answers(protocol.questionnaire, rule_input, protocol.trial_s)
+            )
             assert answers["scores"]["raw-tlx"] == pytest.approx(np.mean([answers["answers"][k] for k in TLX_KEYS]))
             values = expected.setdefault(condition, {})
             for measure in ("success", "time_s", "input_jerk"):
@@ -155,7 +162,9 @@ def test_a_resumed_study_of_another_protocol_or_kind_is_refused(simulated_study:
     assert main(["study", "simulate", str(other), "--out", str(simulated_study), "--run", str(runs)]) == 2
     assert "another protocol" in capsys.readouterr().err
     (tmp_path / "same.toml").write_text(PROTOCOL, encoding="utf-8")
-    assert main(["study", "run", str(tmp_path / "same.toml"), "--participant", "P01", "--out", str(simulated_study), "--run", str(runs)]) == 2
+    assert (
+        main(["study", "run", str(tmp_path / "same.toml"), "--participant", "P01", "--out", str(simulated_study), "--run", str(runs)]) == 2
+    )
     assert "simulated participants" in capsys.readouterr().err
     assert sorted(str(p) for p in simulated_study.rglob("*")) == before
 
@@ -168,7 +177,10 @@ def test_a_killed_study_resumes_at_the_next_unfinished_trial(tmp_path: Path) -> 
     """A real `lilac study simulate` is SIGKILLed while a trial's log is being written; the rerun
     keeps every finished record byte for byte, sets the torn log aside and redoes only that trial."""
     protocol = tmp_path / "protocol.toml"
-    protocol.write_text('[study]\nparticipants = 2\nconditions = ["endeff"]\npractice_seconds = 0\ntrials_per_condition = 3\ntrial_seconds = 15\n', encoding="utf-8")
+    protocol.write_text(
+        '[study]\nparticipants = 2\nconditions = ["endeff"]\npractice_seconds = 0\ntrials_per_condition = 3\ntrial_seconds = 15\n',
+        encoding="utf-8",
+    )
     study = tmp_path / "study"
     command = [sys.executable, "-m", "lilac_robot.cli", "study", "simulate", str(protocol), "--out", str(study)]
     env = dict(os.environ, MUJOCO_GL="egl", HF_HUB_OFFLINE="1")
@@ -203,4 +215,6 @@ def test_a_killed_study_resumes_at_the_next_unfinished_trial(tmp_path: Path) -> 
     assert len(aborted) == 1 and read_session_log(aborted[0]).end is None  # the torn log is kept aside, never scored
     redone = read_session_log(victim)
     assert redone.end is not None and redone.end["outcome"] in ("done", "max-steps", "stopped")
-    assert result.stderr.count("/trial-") == 5  # the rerun ran only the trials without a record: the victim, one more of sim-01, sim-02's three
+    assert (
+        result.stderr.count("/trial-") == 5
+    )  # the rerun ran only the trials without a record: the victim, one more of sim-01, sim-02's three

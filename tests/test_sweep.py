@@ -79,7 +79,9 @@ def test_a_killed_sweep_resumes_without_redoing_finished_cells(tmp_path: Path) -
     assert {key: after[key] for key in before} == before  # the finished cells were not written again
     document = json.loads((out / "sweep.json").read_text())
     assert document["swept_axes"] == ["conditions", "users"] and len(document["rows"]) == 4
-    assert {(r["conditions"], r["users"]) for r in document["rows"]} == {(c, u) for c in ("nominal", "shifted") for u in ("oracle", "population")}
+    assert {(r["conditions"], r["users"]) for r in document["rows"]} == {
+        (c, u) for c in ("nominal", "shifted") for u in ("oracle", "population")
+    }
     assert (out / "sweep_conditions.png").stat().st_size > 0 and (out / "sweep_users.png").stat().st_size > 0
     assert "| endeff |" in (out / "sweep.md").read_text()
     assert not [p for p in out.rglob(".*") if p.name.endswith((".tmp", ".partial"))], "temporaries left behind"
@@ -110,8 +112,10 @@ def test_the_pipeline_generates_trains_and_evaluates_each_cell_once(tmp_path: Pa
 
 def test_aggregation_rounds_aggregate_with_the_lila_run_and_train_on_the_result(tmp_path: Path, capsys) -> None:
     spec = tmp_path / "spec.toml"
-    spec.write_text(PIPELINE_SPEC.replace('methods = ["lilac", "endeff"]\nseeds = [0, 1]', 'methods = ["lilac"]\naggregation_rounds = [1]')
-                    + "\n[aggregate]\nrollouts_per_task = 1\nusers = [\"oracle\"]\n")
+    spec.write_text(
+        PIPELINE_SPEC.replace('methods = ["lilac", "endeff"]\nseeds = [0, 1]', 'methods = ["lilac"]\naggregation_rounds = [1]')
+        + '\n[aggregate]\nrollouts_per_task = 1\nusers = ["oracle"]\n'
+    )
     out = tmp_path / "sweep"
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "1"]) == 0
     aggregated = out / "data" / "demos1_seed0_rounds1"
@@ -130,16 +134,19 @@ def test_aggregation_rounds_aggregate_with_the_lila_run_and_train_on_the_result(
     assert row["pipeline_s"] == pytest.approx(sum(timings[s] for s in stages), abs=0.15)
 
 
-@pytest.mark.parametrize(("spec", "message"), [
-    ('[aggregate]\nusers = ["experts"]\n', "unknown user group 'experts'"),
-    ('[aggregate]\nrollouts_per_task = 0\n', "--rollouts must be from 1"),
-    ('[grid]\nmethods = ["lilac", "telepathy"]\n', "holds 'telepathy'; choose from"),
-    ('[grid]\ndemos_per_task = 5\n', "must be a non-empty list"),
-    ('[grid]\nspeed = [1]\n', "unknown key 'speed'"),
-    ('[train]\nepochs = 0\n', "--epochs must be a whole number from 1"),
-    ('[sweep]\ntasks = ["fly"]\n', "[sweep] tasks must be"),
-    ('[grid\n', "is not valid TOML"),
-])
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ('[aggregate]\nusers = ["experts"]\n', "unknown user group 'experts'"),
+        ("[aggregate]\nrollouts_per_task = 0\n", "--rollouts must be from 1"),
+        ('[grid]\nmethods = ["lilac", "telepathy"]\n', "holds 'telepathy'; choose from"),
+        ("[grid]\ndemos_per_task = 5\n", "must be a non-empty list"),
+        ("[grid]\nspeed = [1]\n", "unknown key 'speed'"),
+        ("[train]\nepochs = 0\n", "--epochs must be a whole number from 1"),
+        ('[sweep]\ntasks = ["fly"]\n', "[sweep] tasks must be"),
+        ("[grid\n", "is not valid TOML"),
+    ],
+)
 def test_bad_specs_are_refused_in_one_sentence_before_anything_is_written(spec: str, message: str, tmp_path: Path, capsys) -> None:
     path = tmp_path / "spec.toml"
     path.write_text(spec)

@@ -29,7 +29,12 @@ def test_the_expert_takes_over_grasps_and_hands_back_a_closed_hand() -> None:
     controller = TakeoverController(EndEffectorController(), PlanController(expert.act, name="expert"))
     controller.reset(start)
     still = UserInput(z=np.zeros(2))
-    script = [UserInput(z=np.array([0.0, 1.0]), takeover=True)] + [still] * 70 + [UserInput(takeover=True)] + [UserInput(z=np.array([0.0, 1.0]))] * 5
+    script = (
+        [UserInput(z=np.array([0.0, 1.0]), takeover=True)]
+        + [still] * 70
+        + [UserInput(takeover=True)]
+        + [UserInput(z=np.array([0.0, 1.0]))] * 5
+    )
     steps: list[tuple[StepInfo, bool]] = []
     run_session(robot, controller, ScriptedInput(script), on_step=lambda info: steps.append((info, controller.status().intervening)))
 

@@ -48,7 +48,22 @@ def test_teleop_end_to_end_with_a_virtual_pad_writes_log_and_video_and_replays(t
     with attached_virtual_pad() as (sdl, handle, _):
         sdl.SDL_JoystickSetVirtualAxis(handle, 1, -32768)  # stick fully up: forward
         sdl.SDL_JoystickUpdate()
-        code = main(["teleop", "--controller", "endeff", "--headless", "--seed", "2", "--max-seconds", "1.0", "--log", "s.jsonl", "--video", "s.mp4"])
+        code = main(
+            [
+                "teleop",
+                "--controller",
+                "endeff",
+                "--headless",
+                "--seed",
+                "2",
+                "--max-seconds",
+                "1.0",
+                "--log",
+                "s.jsonl",
+                "--video",
+                "s.mp4",
+            ]
+        )
     assert code == 0
     session = read_session_log(tmp_path / "s.jsonl")
     assert session.end["outcome"] == "done" and "time limit" in session.end["reason"]

@@ -21,6 +21,7 @@ from lilac_robot.teleop.gamepad import PRESETS, Gamepad, GamepadMapping, load_ma
 from lilac_robot.teleop.input import InputDeviceLost  # noqa: E402
 from sdl_pad import attached_virtual_pad  # noqa: E402
 
+
 @pytest.fixture
 def virtual_pad():
     with attached_virtual_pad() as pad:

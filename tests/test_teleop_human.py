@@ -98,7 +98,7 @@ def test_console_never_blocks_and_zeroes_z_while_typing():
     np.testing.assert_array_equal(typing.z, [0.0, 0.0])
     np.testing.assert_array_equal(source.poll(None, None).z, [0.0, 0.0])
     stream.type_line("  no, to the left ")
-    answered = _wait_for(lambda: (u if (u := source.poll(None, None)).utterance else None))
+    answered = _wait_for(lambda: u if (u := source.poll(None, None)).utterance else None)
     assert answered.utterance == "no, to the left"
     assert not console.prompting
     np.testing.assert_array_equal(source.poll(None, None).z, [0.5, -0.5])

@@ -190,7 +190,7 @@ def test_push_to_talk_holds_the_robot_still_and_yields_the_transcript_as_the_utt
     spoken_input = source.poll(None, None)
     assert spoken_input.utterance == SENTENCE  # whitespace normalised, like a typed line
     assert spoken_input.z.tolist() == [0.0, 1.0] and not speech.prompting
-    (duration_s, level), = transcriber.calls
+    ((duration_s, level),) = transcriber.calls
     assert end_s - start_s <= duration_s <= end_s - start_s + 0.45 and level > -35.0
     assert source.poll(None, None).utterance is None  # delivered once
     speech.close()
@@ -234,7 +234,11 @@ def test_whisper_backend_gets_16_khz_float32_and_joins_segment_texts(spoken):
     assert model.options["language"] == "en"
     # Linear resampling keeps the signal: same level, same samples at common instants.
     assert level_dbfs(model.audio) == pytest.approx(level_dbfs(samples), abs=0.3)
-    np.testing.assert_allclose(resample(samples, rate, WHISPER_RATE_HZ)[::160], np.interp(np.arange(0, len(model.audio), 160) / WHISPER_RATE_HZ, np.arange(len(samples)) / rate, samples), atol=1e-6)
+    np.testing.assert_allclose(
+        resample(samples, rate, WHISPER_RATE_HZ)[::160],
+        np.interp(np.arange(0, len(model.audio), 160) / WHISPER_RATE_HZ, np.arange(len(samples)) / rate, samples),
+        atol=1e-6,
+    )
 
 
 def test_a_missing_model_or_package_is_one_sentence(tmp_path):
@@ -244,7 +248,9 @@ def test_a_missing_model_or_package_is_one_sentence(tmp_path):
         check_speech_model_folder(tmp_path)
     (tmp_path / "model.bin").write_bytes(b"not a model")
     if importlib.util.find_spec("faster_whisper") is None:  # as here: the optional extra is not installed
-        expected = r"needs the faster-whisper package, which is not installed; install the speech extra with pip install 'lilac-robot\[speech\]'"
+        expected = (
+            r"needs the faster-whisper package, which is not installed; install the speech extra with pip install 'lilac-robot\[speech\]'"
+        )
     else:
         expected = "could not load the faster-whisper model"
     with pytest.raises(UserInputError, match=expected) as error:

@@ -61,13 +61,17 @@ def test_no_takeover_records_nothing() -> None:
     assert recorder.takeover_episode("put the banana in the basket", "pick-banana", 10.0, 1) is None
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (["--controller", "endeff", "--takeover"], "use it with --controller lilac, lila or nolang"),
-    (["--controller", "endeff", "--record-takeovers", "takeovers"], "add --takeover"),
-])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--controller", "endeff", "--takeover"], "use it with --controller lilac, lila or nolang"),
+        (["--controller", "endeff", "--record-takeovers", "takeovers"], "add --takeover"),
+    ],
+)
 def test_teleop_refuses_takeovers_that_cannot_work(tmp_path, args: list[str], message: str) -> None:
-    result = subprocess.run([sys.executable, "-m", "lilac_robot.cli", "teleop", *args], capture_output=True, text=True,
-                            env=ENV, cwd=tmp_path, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "lilac_robot.cli", "teleop", *args], capture_output=True, text=True, env=ENV, cwd=tmp_path, timeout=120
+    )
     assert result.returncode == 2 and message in result.stderr
     assert list(tmp_path.iterdir()) == []
 

@@ -46,7 +46,12 @@ def dataset_dir(episodes, tmp_path_factory) -> Path:
 
 def _observation(rng: np.random.Generator) -> Observation:
     return Observation(
-        0.0, rng.normal(size=7), np.zeros(7), rng.uniform(0.3, 0.6, 3), np.array([0.0, 1.0, 0.0, 0.0]), 0.08,
+        0.0,
+        rng.normal(size=7),
+        np.zeros(7),
+        rng.uniform(0.3, 0.6, 3),
+        np.array([0.0, 1.0, 0.0, 0.0]),
+        0.08,
         {name: rng.uniform(0.0, 0.5, 3) for name in TRACKED_OBJECTS},
     )
 
@@ -58,7 +63,15 @@ def test_training_lowers_held_out_error_and_writes_a_complete_run(lilac_run: Pat
     held_out = metrics["held_out"]
     assert held_out["controllability"] > 0.8 and held_out["scaling"] == 1.0
     assert held_out["reconstruction_mse"] == pytest.approx(metrics["best_val_loss"], rel=1e-4)
-    for name in ("config.json", WEIGHTS_FILE, "normalization.json", "exemplars.json", "exemplar_embeddings.npy", "gate.json", "gate_learned.safetensors"):
+    for name in (
+        "config.json",
+        WEIGHTS_FILE,
+        "normalization.json",
+        "exemplars.json",
+        "exemplar_embeddings.npy",
+        "gate.json",
+        "gate_learned.safetensors",
+    ):
         assert (lilac_run / name).is_file(), name
     assert not list(lilac_run.glob("*.pkl")) and not list(lilac_run.glob("*.pt"))
 
@@ -151,7 +164,10 @@ def test_damaged_runs_are_one_sentence(lilac_run: Path, tmp_path: Path) -> None:
 
 def test_cli_train_parse_gate_eval(dataset_dir: Path, lilac_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cli-run"
-    assert main(["train", "--model", "lila", "--data", str(dataset_dir), "--out", str(out), "--epochs", "2", "--hidden-dim", "16", "--quiet"]) == 0
+    assert (
+        main(["train", "--model", "lila", "--data", str(dataset_dir), "--out", str(out), "--epochs", "2", "--hidden-dim", "16", "--quiet"])
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["status"] == "complete"
     assert main(["parse", "--run", str(lilac_run), "put the banana in the basket", ""]) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]

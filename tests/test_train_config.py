@@ -21,10 +21,18 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_the_settings_and_their_choices_import_with_the_standard_library_alone() -> None:
     # -S: no site-packages, so numpy and torch cannot be imported at all; the child checks that first.
-    code = ("import importlib.util; assert importlib.util.find_spec('numpy') is None; "
-            "import lilac_robot.models.train_config, lilac_robot.choices; print(lilac_robot.models.train_config.TrainConfig().model)")
-    child = subprocess.run([sys.executable, "-S", "-c", code], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)},
-                           capture_output=True, text=True, timeout=60)
+    code = (
+        "import importlib.util; assert importlib.util.find_spec('numpy') is None; "
+        "import lilac_robot.models.train_config, lilac_robot.choices; print(lilac_robot.models.train_config.TrainConfig().model)"
+    )
+    child = subprocess.run(
+        [sys.executable, "-S", "-c", code],
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert child.returncode == 0, child.stderr
     assert child.stdout.strip() == "lilac"
 
@@ -40,8 +48,23 @@ def test_train_has_one_flag_per_setting_with_its_default() -> None:
     args = build_parser().parse_args(["train", "--model", "lila", "--data", "d", "--out", "o"])
     parsed = {setting.name: getattr(args, setting.name) for setting in dataclasses.fields(TrainConfig)}
     assert TrainConfig(**parsed) == TrainConfig(model="lila")
-    args = build_parser().parse_args(["train", "--model", "imitation", "--data", "d", "--out", "o", "--state-features", "absolute",
-                                      "--learning-rate", "0.01", "--hidden-dim", "16"])
+    args = build_parser().parse_args(
+        [
+            "train",
+            "--model",
+            "imitation",
+            "--data",
+            "d",
+            "--out",
+            "o",
+            "--state-features",
+            "absolute",
+            "--learning-rate",
+            "0.01",
+            "--hidden-dim",
+            "16",
+        ]
+    )
     assert (args.state_features, args.learning_rate, args.hidden_dim) == ("absolute", 0.01, 16)
 
 

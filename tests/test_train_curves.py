@@ -28,8 +28,25 @@ def dataset(tmp_path_factory) -> Path:
 
 
 def _train(dataset: Path, out: Path, *extra: str) -> None:
-    code = main(["train", "--model", "lilac", "--data", str(dataset), "--out", str(out), "--epochs", str(EPOCHS),
-                 "--hidden-dim", "16", "--batch-size", "64", "--quiet", *extra])
+    code = main(
+        [
+            "train",
+            "--model",
+            "lilac",
+            "--data",
+            str(dataset),
+            "--out",
+            str(out),
+            "--epochs",
+            str(EPOCHS),
+            "--hidden-dim",
+            "16",
+            "--batch-size",
+            "64",
+            "--quiet",
+            *extra,
+        ]
+    )
     assert code == 0
 
 

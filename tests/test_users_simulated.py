@@ -35,9 +35,14 @@ class FixedPlan:
 
 
 def observation(step, position=(0.4, 0.0, 0.3)):
-    return Observation(time_s=step / RATE_HZ, joint_positions=np.zeros(7), joint_velocities=np.zeros(7),
-                       ee_position_base=np.asarray(position, float), ee_quat_base=np.array([1.0, 0, 0, 0]),
-                       gripper_width=0.08)
+    return Observation(
+        time_s=step / RATE_HZ,
+        joint_positions=np.zeros(7),
+        joint_velocities=np.zeros(7),
+        ee_position_base=np.asarray(position, float),
+        ee_quat_base=np.array([1.0, 0, 0, 0]),
+        gripper_width=0.08,
+    )
 
 
 def space(*rows, utterance="x", kind="instruction"):
@@ -153,9 +158,14 @@ def test_noisy_users_are_deterministic_per_seed_and_stay_in_bounds():
 def test_observed_twist_from_two_observations():
     a = observation(0, (0.4, 0.0, 0.3))
     angle = 0.1
-    b = Observation(time_s=0.1, joint_positions=np.zeros(7), joint_velocities=np.zeros(7),
-                    ee_position_base=np.array([0.41, 0.0, 0.3]),
-                    ee_quat_base=np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)]), gripper_width=0.08)
+    b = Observation(
+        time_s=0.1,
+        joint_positions=np.zeros(7),
+        joint_velocities=np.zeros(7),
+        ee_position_base=np.array([0.41, 0.0, 0.3]),
+        ee_quat_base=np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)]),
+        gripper_width=0.08,
+    )
     np.testing.assert_allclose(observed_twist_base(a, b), [0.1, 0, 0, 0, 0, 1.0], atol=1e-9)
 
 

@@ -47,7 +47,9 @@ from packaging.utils import canonicalize_name
 from lilac_robot import __version__
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-NOT_SOURCE = shutil.ignore_patterns(".venv", ".git", "__pycache__", "build", "dist", "*.egg-info", ".pytest_cache", ".hypothesis", "lilac-demo")
+NOT_SOURCE = shutil.ignore_patterns(
+    ".venv", ".git", "__pycache__", "build", "dist", "*.egg-info", ".pytest_cache", ".hypothesis", "lilac-demo"
+)
 
 
 def _run(*command: str | Path, cwd: Path, env: dict[str, str] | None = None, timeout: float = 600) -> subprocess.CompletedProcess[str]:
@@ -55,7 +57,9 @@ def _run(*command: str | Path, cwd: Path, env: dict[str, str] | None = None, tim
     started = time.monotonic()
     result = subprocess.run([str(c) for c in command], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
     print(f"{time.monotonic() - started:6.1f} s  {' '.join(Path(str(c)).name if i == 0 else str(c) for i, c in enumerate(command))[:100]}")
-    assert result.returncode == 0, f"{' '.join(map(str, command))} failed ({result.returncode}):\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}"
+    assert result.returncode == 0, (
+        f"{' '.join(map(str, command))} failed ({result.returncode}):\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}"
+    )
     return result
 
 
@@ -146,7 +150,9 @@ def test_the_wheel_installs_and_runs_outside_the_source_tree(tmp_path: Path) -> 
     work = tmp_path / "work"
     work.mkdir()
     env = {key: value for key, value in os.environ.items() if not key.startswith(("PYTHON", "VIRTUAL_ENV"))}
-    env.update(PATH=f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}", PYTHONNOUSERSITE="1", HF_HUB_OFFLINE="1", TRANSFORMERS_OFFLINE="1")
+    env.update(
+        PATH=f"{env_dir / 'bin'}{os.pathsep}{env.get('PATH', '')}", PYTHONNOUSERSITE="1", HF_HUB_OFFLINE="1", TRANSFORMERS_OFFLINE="1"
+    )
     env.setdefault("MUJOCO_GL", "egl")
     imported = subprocess.run([python, "-c", "import pytest"], cwd=work, env=env, capture_output=True, text=True)
     assert imported.returncode != 0, "a test-only package is reachable from the fresh environment"

@@ -85,7 +85,6 @@ def test_grasp_assist_needs_both_fingers_and_a_closed_command(world: World) -> N
     assert world.gripper_width() < 0.01
 
 
-
 def _finger_object_contacts(world: World, name: str) -> int:
     """Number of active contacts between a finger geom and a geom of object `name`."""
     fingers = {world.model.body("left_finger").id, world.model.body("right_finger").id}

@@ -58,8 +58,14 @@ UTTERANCES_PER_EPISODE: Final[int] = 4
 class TakeoverRule:
     """An `InputSource` around a simulated user that takes the arm over when the user is stuck."""
 
-    def __init__(self, user: SimulatedUser, gripper_closed: Callable[[], bool], control_rate_hz: float,
-                 after_s: float = TAKEOVER_AFTER_S, hold_s: float = TAKEOVER_S) -> None:
+    def __init__(
+        self,
+        user: SimulatedUser,
+        gripper_closed: Callable[[], bool],
+        control_rate_hz: float,
+        after_s: float = TAKEOVER_AFTER_S,
+        hold_s: float = TAKEOVER_S,
+    ) -> None:
         self.user = user
         self.gripper_closed = gripper_closed
         self.after_s = after_s
@@ -105,8 +111,9 @@ class LabelledRollout:
 class AggregationRunner(EpisodeRunner):
     """Runs labelled rollouts of the latent-action run `run_dir` (`EpisodeSpec.method` is the user's)."""
 
-    def __init__(self, run_dir: Path, kind: str, vocabulary: Vocabulary, phrasings: Mapping[str, list[str]],
-                 control_rate_hz: float) -> None:
+    def __init__(
+        self, run_dir: Path, kind: str, vocabulary: Vocabulary, phrasings: Mapping[str, list[str]], control_rate_hz: float
+    ) -> None:
         super().__init__({}, vocabulary, control_rate_hz)
         self.run_dir, self.kind, self.phrasings = Path(run_dir), kind, phrasings
         self._model_controller: Controller | None = None
@@ -152,14 +159,21 @@ class AggregationRunner(EpisodeRunner):
         episode = self._episode(spec, observations + final, wants, grippers, intervened)
         return LabelledRollout(record, episode, self._rule.takeovers)
 
-    def _episode(self, spec: EpisodeSpec, observations: list[Observation], wants: list[np.ndarray], grippers: list[float],
-                 intervened: list[bool]) -> Episode:
+    def _episode(
+        self, spec: EpisodeSpec, observations: list[Observation], wants: list[np.ndarray], grippers: list[float], intervened: list[bool]
+    ) -> Episode:
         period = 1.0 / self.control_rate_hz
         rng = np.random.default_rng([spec.seed, 1])
         episode = episode_from_observations(
-            observations, grippers + [grippers[-1]], intent=spec.task, source="expert", control_rate_hz=self.control_rate_hz,
-            object_names=TRACKED_OBJECTS, utterances=sample_utterances(dict(self.phrasings), spec.task, UTTERANCES_PER_EPISODE, rng),
-            seed=spec.seed, metadata={"kind": "aggregated", "labels": "expert", "users": spec.users, "model": self.kind},
+            observations,
+            grippers + [grippers[-1]],
+            intent=spec.task,
+            source="expert",
+            control_rate_hz=self.control_rate_hz,
+            object_names=TRACKED_OBJECTS,
+            utterances=sample_utterances(dict(self.phrasings), spec.task, UTTERANCES_PER_EPISODE, rng),
+            seed=spec.seed,
+            metadata={"kind": "aggregated", "labels": "expert", "users": spec.users, "model": self.kind},
             keep_last=False,
         )
         episode.actions_ee_delta[:] = np.asarray(wants) * period

@@ -76,7 +76,9 @@ class AggregationPlan:
             raise UserInputError(f"--rollouts must be from 1 to {MAX_ROLLOUTS_PER_TASK} per task and round, got {self.rollouts_per_task}")
         unknown = [u for u in self.users if u not in USER_GROUP_NAMES]
         if unknown or not self.users:
-            raise UserInputError(f"unknown user group {unknown[0] if unknown else ''!r}; choose a comma list of: {', '.join(USER_GROUP_NAMES)}")
+            raise UserInputError(
+                f"unknown user group {unknown[0] if unknown else ''!r}; choose a comma list of: {', '.join(USER_GROUP_NAMES)}"
+            )
         if self.condition not in CONDITIONS:
             raise UserInputError(f"unknown scene condition {self.condition!r}; choose one of: {', '.join(CONDITIONS)}")
 
@@ -138,11 +140,16 @@ def _report(round_index: int, rollouts: list[LabelledRollout], rollout_s: float,
     tasks = sorted({r.record.task for r in rollouts}, key=TASK_IDS.index)
     per_task = {t: float(np.mean([r.unaided_success for r in rollouts if r.record.task == t])) for t in tasks}
     return RoundReport(
-        round=round_index, rollouts=len(rollouts),
+        round=round_index,
+        rollouts=len(rollouts),
         unaided_success_rate=float(np.mean([r.unaided_success for r in rollouts])),
         assisted_success_rate=float(np.mean([r.record.success for r in rollouts])),
         takeovers_per_rollout=float(np.mean([r.takeovers for r in rollouts])),
-        relabelled_steps=steps, takeover_steps=taken, rollout_s=rollout_s, train_s=train_s, per_task_unaided=per_task,
+        relabelled_steps=steps,
+        takeover_steps=taken,
+        rollout_s=rollout_s,
+        train_s=train_s,
+        per_task_unaided=per_task,
     )
 
 
@@ -158,8 +165,9 @@ def _train_config(run_dir: Path) -> tuple[str, TrainConfig, float]:
     return run.kind, config, float(run.config["control_rate_hz"])
 
 
-def aggregate_dataset(data_dir: Path, run_dir: Path, plan: AggregationPlan, out_dir: Path, *, workers: int | None = None,
-                      progress: bool = True) -> dict[str, Any]:
+def aggregate_dataset(
+    data_dir: Path, run_dir: Path, plan: AggregationPlan, out_dir: Path, *, workers: int | None = None, progress: bool = True
+) -> dict[str, Any]:
     """Run the rounds of the module docstring and write D_R to the new folder `out_dir`; returns
     {"episodes": total, "aggregated": added, "rounds": [RoundReport as dict, ...]}."""
     plan.validate()
@@ -181,8 +189,7 @@ def aggregate_dataset(data_dir: Path, run_dir: Path, plan: AggregationPlan, out_
                 if round_index > 1:
                     started = time.perf_counter()
                     current_run = rounds_dir / f"run-{round_index}"
-                    train(episodes, config, current_run,
-                          dataset_name=f"round {round_index - 1} of {out_dir}", progress=False)
+                    train(episodes, config, current_run, dataset_name=f"round {round_index - 1} of {out_dir}", progress=False)
                     train_s = time.perf_counter() - started
                 specs = plan.specs(round_index)
                 started = time.perf_counter()

@@ -26,8 +26,16 @@ def main() -> None:
     methods, tasks, conditions = tuple(plan["methods"]), tuple(plan["tasks"]), tuple(plan["conditions"])
     specs = [spec for users in plan["users"] for spec in plan_episodes(methods, tasks, conditions, users, plan["episodes"])]
     executor: dict[str, Any] = {"executor": "ray"} if plan.get("executor") == "ray" else {}
-    config = EvaluationConfig(methods=methods, tasks=tasks, conditions=conditions, users=plan["users"][0], episodes=plan["episodes"],
-                              run_dirs={method: Path(path) for method, path in plan["run_dirs"].items()}, workers=plan["workers"], **executor)
+    config = EvaluationConfig(
+        methods=methods,
+        tasks=tasks,
+        conditions=conditions,
+        users=plan["users"][0],
+        episodes=plan["episodes"],
+        run_dirs={method: Path(path) for method, path in plan["run_dirs"].items()},
+        workers=plan["workers"],
+        **executor,
+    )
     ray_start_seconds = None
     if executor:
         import ray
@@ -43,15 +51,19 @@ def main() -> None:
         if executor:
             ray.shutdown()
     lines = "".join(json.dumps(record.to_json()) + "\n" for record in records)
-    Path(plan["result_path"]).write_text(json.dumps({
-        "seconds": seconds,
-        "episodes": len(records),
-        "interrupted": interrupted,
-        "episodes_sha256": hashlib.sha256(lines.encode()).hexdigest(),
-        "successes": sum(bool(record.success) for record in records),
-        "simulated_s": sum(record.time_s for record in records),
-        "ray_start_seconds": ray_start_seconds,
-    }))
+    Path(plan["result_path"]).write_text(
+        json.dumps(
+            {
+                "seconds": seconds,
+                "episodes": len(records),
+                "interrupted": interrupted,
+                "episodes_sha256": hashlib.sha256(lines.encode()).hexdigest(),
+                "successes": sum(bool(record.success) for record in records),
+                "simulated_s": sum(record.time_s for record in records),
+                "ray_start_seconds": ray_start_seconds,
+            }
+        )
+    )
 
 
 # The guard matters: the harness's spawned workers import this script again as `__mp_main__`.

@@ -133,15 +133,23 @@ def main() -> None:
         simulated_s += runner.run(spec).time_s
     total_ns = time.thread_time_ns() - started
     attributed = sum(exclusive_ns.values())
-    Path(plan["result_path"]).write_text(json.dumps({
-        "startup_cpu_s": {"interpreter": interpreter_cpu_s, "imports": imports_s, "scene compile (first World)": scene_s,
-                          "model loading (every method, sentence encoder)": models_s},
-        "episodes": len(specs),
-        "simulated_s": simulated_s,
-        "episode_cpu_s": total_ns / 1e9,
-        "categories_cpu_s": {name: ns / 1e9 for name, ns in exclusive_ns.items()} | {"unattributed": (total_ns - attributed) / 1e9},
-        "not_instrumented": missing,
-    }))
+    Path(plan["result_path"]).write_text(
+        json.dumps(
+            {
+                "startup_cpu_s": {
+                    "interpreter": interpreter_cpu_s,
+                    "imports": imports_s,
+                    "scene compile (first World)": scene_s,
+                    "model loading (every method, sentence encoder)": models_s,
+                },
+                "episodes": len(specs),
+                "simulated_s": simulated_s,
+                "episode_cpu_s": total_ns / 1e9,
+                "categories_cpu_s": {name: ns / 1e9 for name, ns in exclusive_ns.items()} | {"unattributed": (total_ns - attributed) / 1e9},
+                "not_instrumented": missing,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -31,7 +31,9 @@ def this_code_dir() -> Path:
 def checked_code_dir(path: Path) -> Path:
     """`path` resolved, or `UserInputError` if it holds no `lilac_robot` package."""
     if not (Path(path) / "lilac_robot" / "__init__.py").is_file():
-        raise UserInputError(f"--baseline {path} holds no lilac_robot package; give a checkout of the project (e.g. git worktree add DIR COMMIT)")
+        raise UserInputError(
+            f"--baseline {path} holds no lilac_robot package; give a checkout of the project (e.g. git worktree add DIR COMMIT)"
+        )
     return Path(path).resolve()
 
 

@@ -49,11 +49,26 @@ new MutationObserver(() => {
 # Phrasings naming "left" that the small run rejects; each is taught only if still rejected when
 # its turn comes (a phrase taught earlier can make a similar one understood).
 CANDIDATES = (
-    "could you scoot it leftwards a smidge", "shuffle the thing over leftwards", "drift it toward the left edge of things",
-    "budge it leftward just slightly", "scootch leftwards", "hop it to the left hand side a tad", "slide on over leftwards buddy",
-    "creep it a touch leftward", "edge it leftward a hair", "lean the whole thing leftward", "wander off to the left a little",
-    "skate over toward the left", "inch that leftwards", "veer left a wee bit", "let it roll leftwards",
-    "sidle over left", "ease it leftward some", "go left-ish for me", "shimmy leftwards", "tilt your path leftward",
+    "could you scoot it leftwards a smidge",
+    "shuffle the thing over leftwards",
+    "drift it toward the left edge of things",
+    "budge it leftward just slightly",
+    "scootch leftwards",
+    "hop it to the left hand side a tad",
+    "slide on over leftwards buddy",
+    "creep it a touch leftward",
+    "edge it leftward a hair",
+    "lean the whole thing leftward",
+    "wander off to the left a little",
+    "skate over toward the left",
+    "inch that leftwards",
+    "veer left a wee bit",
+    "let it roll leftwards",
+    "sidle over left",
+    "ease it leftward some",
+    "go left-ish for me",
+    "shimmy leftwards",
+    "tilt your path leftward",
 )
 
 

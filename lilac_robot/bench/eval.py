@@ -76,8 +76,12 @@ def run(args: argparse.Namespace) -> dict:
     if baseline is not None:
         codes["baseline"] = checked_code_dir(Path(baseline))
     plan = {
-        "methods": list(methods), "tasks": list(TASK_IDS), "conditions": list(EVALUATION_CONDITIONS),
-        "users": list(USER_GROUP_NAMES), "episodes": episodes, "workers": workers,
+        "methods": list(methods),
+        "tasks": list(TASK_IDS),
+        "conditions": list(EVALUATION_CONDITIONS),
+        "users": list(USER_GROUP_NAMES),
+        "episodes": episodes,
+        "workers": workers,
         "run_dirs": {method: str(path) for method, path in run_dirs.items()},
     }
     load_before = [round(x, 2) for x in os.getloadavg()]
@@ -107,8 +111,10 @@ def run(args: argparse.Namespace) -> dict:
     if importlib.util.find_spec("ray") is not None:
         on_ray = run_child("eval", codes["current"], plan | {"executor": "ray"})
         report["ray"] = {
-            "episodes_per_second": round(on_ray["episodes"] / on_ray["seconds"], 3), "wall_seconds": round(on_ray["seconds"], 1),
-            "start_seconds": round(on_ray["ray_start_seconds"], 2), "workers": workers,
+            "episodes_per_second": round(on_ray["episodes"] / on_ray["seconds"], 3),
+            "wall_seconds": round(on_ray["seconds"], 1),
+            "start_seconds": round(on_ray["ray_start_seconds"], 2),
+            "workers": workers,
             "identical_episodes": on_ray["episodes_sha256"] == current[0]["episodes_sha256"],
         }
     else:

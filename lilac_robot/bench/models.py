@@ -41,7 +41,9 @@ def _episodes() -> tuple[list[Any], str]:
         return read_episodes(Path(path)), f"dataset {path}"
     from lilac_robot.models.synthetic import synthetic_episodes
 
-    return synthetic_episodes(seed=0, per_task=10, per_correction=3, steps=60), "synthetic (models.synthetic: 5 tasks x 10 + 3 per correction, 60 steps); set LILAC_BENCH_DATA to a generated dataset"
+    return synthetic_episodes(
+        seed=0, per_task=10, per_correction=3, steps=60
+    ), "synthetic (models.synthetic: 5 tasks x 10 + 3 per correction, 60 steps); set LILAC_BENCH_DATA to a generated dataset"
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -65,7 +67,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     episode = next(e for e in episodes if e.intent == "pick-banana")
     step = episode.num_steps // 2
     observation = Observation(
-        0.0, episode.joint_positions[step], np.zeros(7), episode.ee_position[step], episode.ee_quat[step], float(episode.gripper_width[step]),
+        0.0,
+        episode.joint_positions[step],
+        np.zeros(7),
+        episode.ee_position[step],
+        episode.ee_quat[step],
+        float(episode.gripper_width[step]),
         {n: episode.object_positions[step, i] for i, n in enumerate(episode.object_names)},
     )
     instruction = runtime.parse(episode.utterances[0].text)

@@ -52,7 +52,9 @@ def _table(results: list[dict]) -> dict:
         "cpu_real_time_factor": round(first["simulated_s"] / total, 1),
         "by_part_ms_per_episode": {name: round(1e3 * seconds / episodes, 2) for name, seconds in categories},
         "by_part_share": {name: round(seconds / total, 3) for name, seconds in categories},
-        "startup_cpu_s_per_worker": {name: round(median([r["startup_cpu_s"][name] for r in results]), 2) for name in first["startup_cpu_s"]},
+        "startup_cpu_s_per_worker": {
+            name: round(median([r["startup_cpu_s"][name] for r in results]), 2) for name in first["startup_cpu_s"]
+        },
         "not_instrumented": first["not_instrumented"],
     }
 
@@ -68,8 +70,11 @@ def run(args: argparse.Namespace) -> dict:
         methods, run_dirs = default_methods()
     episodes = getattr(args, "episodes", None) or 1
     plan = {
-        "methods": list(methods), "tasks": list(TASK_IDS), "conditions": list(EVALUATION_CONDITIONS),
-        "users": list(USER_GROUP_NAMES), "episodes": episodes,
+        "methods": list(methods),
+        "tasks": list(TASK_IDS),
+        "conditions": list(EVALUATION_CONDITIONS),
+        "users": list(USER_GROUP_NAMES),
+        "episodes": episodes,
         "run_dirs": {method: str(path) for method, path in run_dirs.items()},
     }
     if getattr(args, "quick", False):

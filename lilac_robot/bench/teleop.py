@@ -114,9 +114,7 @@ def _time_steps(controller: Any, steps: int, first_utterance: str | None, tmp: P
     step_ms = [sum(r["timing_ms"].values()) for r in records][WARMUP_STEPS:]
     physics_ms = [1e3 * p for p in physics_s[: len(records)]][WARMUP_STEPS:]
     control_ms = [s - p for s, p in zip(step_ms, physics_ms)]
-    step_cpu_ms = [
-        1e-6 * (log_marks[i + 1][0] - log_marks[i][1] - physics_cpu_ns[i]) for i in range(len(records))
-    ][WARMUP_STEPS:]
+    step_cpu_ms = [1e-6 * (log_marks[i + 1][0] - log_marks[i][1] - physics_cpu_ns[i]) for i in range(len(records))][WARMUP_STEPS:]
     control, full, physics = _percentiles(control_ms), _percentiles(step_ms), _percentiles(physics_ms)
     cpu = _percentiles(step_cpu_ms)
     timed = records[WARMUP_STEPS:]

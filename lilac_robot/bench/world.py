@@ -196,8 +196,14 @@ def run(args: argparse.Namespace) -> dict:
                 replays_identical &= identical and bool(np.array_equal(loop_state, recording.final_state))
                 replay_wall_s += wall
                 replay_cpu_s += cpu
-            figures = {"sim": sim_s, "wall": wall_s, "cpu": cpu_s, "physics": physics_cpu_s[0],
-                       "replay_wall": replay_wall_s, "replay_cpu": replay_cpu_s}
+            figures = {
+                "sim": sim_s,
+                "wall": wall_s,
+                "cpu": cpu_s,
+                "physics": physics_cpu_s[0],
+                "replay_wall": replay_wall_s,
+                "replay_cpu": replay_cpu_s,
+            }
             for key, value in figures.items():
                 by_task[task][key] += value
             for key in repeat:

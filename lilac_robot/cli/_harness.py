@@ -20,24 +20,39 @@ from lilac_robot.evaluation.plan import EVALUATION_CONDITIONS, GENERALISATION_CO
 from lilac_robot.methods import METHODS
 
 
-
 def add_harness_arguments(parser: argparse.ArgumentParser) -> None:
     """The harness options (used when `lilac eval` is given no target)."""
     group = parser.add_argument_group("evaluation harness (no target)")
-    group.add_argument("--runs", type=path_argument, nargs="+", default=[], metavar="DIR",
-                       help="run folders from lilac train (or folders holding them), one per model kind used")
+    group.add_argument(
+        "--runs",
+        type=path_argument,
+        nargs="+",
+        default=[],
+        metavar="DIR",
+        help="run folders from lilac train (or folders holding them), one per model kind used",
+    )
     group.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, from {','.join(METHODS)} (default: all)")
     group.add_argument("--tasks", default="all", help="'all' or comma-separated task ids")
     group.add_argument("--episodes", type=int, default=20, help="episodes per method, task and condition (default 20)")
     group.add_argument("--users", default="oracle", help="oracle (noise-free) or population (5 imperfect users, round-robin)")
-    group.add_argument("--condition", default="all", help="nominal, shifted, ambiguous, fixed (for runs trained on fixed-layout data), "
-                       "a comma list, or all (default: nominal, shifted and ambiguous)")
+    group.add_argument(
+        "--condition",
+        default="all",
+        help="nominal, shifted, ambiguous, fixed (for runs trained on fixed-layout data), "
+        "a comma list, or all (default: nominal, shifted and ambiguous)",
+    )
     group.add_argument("--vocab", type=path_argument, help="evaluation vocabulary JSON (default: lilac_robot/users/vocabulary.json)")
-    group.add_argument("--workers", type=int, default=None,
-                       help="parallel episode processes (default: up to 2, at most one per episode and CPU; on Ray one per cluster CPU)")
+    group.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="parallel episode processes (default: up to 2, at most one per episode and CPU; on Ray one per cluster CPU)",
+    )
     group.add_argument("--executor", default="local", help="local (this machine's process pool, default) or ray (a Ray cluster)")
     group.add_argument("--address", default=None, help="ray: the cluster's head node HOST:PORT or 'auto' (default: a private local Ray)")
-    group.add_argument("--out", type=path_argument, help="new output folder for results.json, report.md, figures, episodes.jsonl (not inside a run)")
+    group.add_argument(
+        "--out", type=path_argument, help="new output folder for results.json, report.md, figures, episodes.jsonl (not inside a run)"
+    )
 
 
 def _choices(value: str, allowed: tuple[str, ...], option: str) -> tuple[str, ...]:
@@ -62,7 +77,9 @@ def build_config(args: argparse.Namespace):
         raise UserInputError(f"{args.out} already exists; choose a new --out folder or remove it first")
     methods = _choices(args.methods, METHODS, "methods")
     tasks = parse_tasks(args.tasks)
-    conditions = GENERALISATION_CONDITIONS if args.condition.strip() == "all" else _choices(args.condition, EVALUATION_CONDITIONS, "condition")
+    conditions = (
+        GENERALISATION_CONDITIONS if args.condition.strip() == "all" else _choices(args.condition, EVALUATION_CONDITIONS, "condition")
+    )
     if args.users not in USER_GROUPS:
         raise UserInputError(f"--users must be one of {', '.join(USER_GROUPS)}, got {args.users!r}")
     require_episode_count(args.episodes)
@@ -71,9 +88,19 @@ def build_config(args: argparse.Namespace):
     vocabulary = load_vocabulary(args.vocab)
     if "ambiguous" in conditions:
         require_ambiguous(vocabulary, tasks, args.vocab)
-    config = EvaluationConfig(methods=methods, tasks=tasks, conditions=conditions, users=args.users, episodes=args.episodes,
-                              run_dirs=resolve_method_runs(args.runs, methods), vocabulary_path=args.vocab, workers=workers, seed=args.seed,
-                              executor=executor, address=args.address)
+    config = EvaluationConfig(
+        methods=methods,
+        tasks=tasks,
+        conditions=conditions,
+        users=args.users,
+        episodes=args.episodes,
+        run_dirs=resolve_method_runs(args.runs, methods),
+        vocabulary_path=args.vocab,
+        workers=workers,
+        seed=args.seed,
+        executor=executor,
+        address=args.address,
+    )
     check_evaluation(config, args.out)
     return config
 
@@ -106,7 +133,16 @@ def run_harness(args: argparse.Namespace) -> int:
     for condition, body in results["conditions"].items():
         for method, summary in body["methods"].items():
             low, high = summary["success_ci"]
-            print(json.dumps({"condition": condition, "method": method, "success_rate": summary["success_rate"],
-                              "success_ci": [round(low, 3), round(high, 3)], "input_jerk": summary["input_jerk"]}))
+            print(
+                json.dumps(
+                    {
+                        "condition": condition,
+                        "method": method,
+                        "success_rate": summary["success_rate"],
+                        "success_ci": [round(low, 3), round(high, 3)],
+                        "input_jerk": summary["input_jerk"],
+                    }
+                )
+            )
     print(f"results: {args.out / 'results.json'}  report: {args.out / 'report.md'}")
     return 0

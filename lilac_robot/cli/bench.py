@@ -29,12 +29,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("name", choices=_benchmark_names(), help="which benchmark")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
     harness = parser.add_argument_group("eval, profile")
-    harness.add_argument("--runs", type=Path, nargs="+", metavar="DIR",
-                         help="run folders from lilac train (or a folder holding them) for lilac, lila, nolang and imitation: the acceptance mix")
-    harness.add_argument("--episodes", type=_positive_int, help="episodes per method, task, condition and user group (default 2; 1 with --quick)")
+    harness.add_argument(
+        "--runs",
+        type=Path,
+        nargs="+",
+        metavar="DIR",
+        help="run folders from lilac train (or a folder holding them) for lilac, lila, nolang and imitation: the acceptance mix",
+    )
+    harness.add_argument(
+        "--episodes", type=_positive_int, help="episodes per method, task, condition and user group (default 2; 1 with --quick)"
+    )
     harness.add_argument("--workers", type=_positive_int, help="worker processes (default 2)")
-    harness.add_argument("--baseline", type=Path, metavar="CODE_DIR",
-                         help="a checkout of another commit: the same grid runs with its code, alternating, and the records are compared")
+    harness.add_argument(
+        "--baseline",
+        type=Path,
+        metavar="CODE_DIR",
+        help="a checkout of another commit: the same grid runs with its code, alternating, and the records are compared",
+    )
     parser.set_defaults(handler=_run)
 
 

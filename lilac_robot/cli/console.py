@@ -15,14 +15,20 @@ from lilac_robot.errors import UserInputError
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("console", help="serve a browser page to drive, watch, teach and proctor sessions")
-    parser.add_argument("--run", type=Path, help="trained run folder (lilac train --out; RUN/<model> folders offer each model); without it only endeff")
-    parser.add_argument("--task", default="pick-banana", help="task whose scene is laid out first (default pick-banana; the page chooses per episode)")
+    parser.add_argument(
+        "--run", type=Path, help="trained run folder (lilac train --out; RUN/<model> folders offer each model); without it only endeff"
+    )
+    parser.add_argument(
+        "--task", default="pick-banana", help="task whose scene is laid out first (default pick-banana; the page chooses per episode)"
+    )
     parser.add_argument("--robot", default="sim", choices=("sim", "franka"), help="simulation or a real Franka (default sim)")
     parser.add_argument("--host", help="the Franka's IP address or hostname (with --robot franka)")
     parser.add_argument("--port", type=int, default=8080, help="port of the page on 127.0.0.1 (default 8080; the next free one if taken)")
     parser.add_argument("--rate", type=float, default=10.0, help="control rate, Hz, up to 100 (default 10)")
     parser.add_argument("--log-dir", type=Path, default=Path("sessions"), help="folder for the episodes' session logs (default sessions/)")
-    parser.add_argument("--light", action="store_true", help="draw the arm from its collision hulls, without shadows: for browsers without a GPU")
+    parser.add_argument(
+        "--light", action="store_true", help="draw the arm from its collision hulls, without shadows: for browsers without a GPU"
+    )
     parser.add_argument("--max-seconds", type=float, help="stop serving after this many seconds (default: until Ctrl-C)")
     parser.set_defaults(handler=_run)
 
@@ -45,10 +51,15 @@ def _run(args: argparse.Namespace) -> int:
     settings = ConsoleSettings(run=args.run, robot=args.robot, host=args.host, control_rate_hz=args.rate, log_dir=args.log_dir)
     app = ConsoleApp(settings, task=args.task, port=args.port, light=args.light)
     try:
-        print(f"lilac console: open {app.url} ({', '.join(app.methods)}; logs in {args.log_dir}/); Ctrl-C ends", file=sys.stderr, flush=True)
+        print(
+            f"lilac console: open {app.url} ({', '.join(app.methods)}; logs in {args.log_dir}/); Ctrl-C ends", file=sys.stderr, flush=True
+        )
         threading.Event().wait(args.max_seconds)
     finally:
         app.close()
     for number, outcome in enumerate(app.episodes.outcomes, start=1):
-        print(f"lilac console: episode {number}: {outcome.request.task} with {outcome.request.method}: {outcome.reason}; log {outcome.log_path}", file=sys.stderr)
+        print(
+            f"lilac console: episode {number}: {outcome.request.task} with {outcome.request.method}: {outcome.reason}; log {outcome.log_path}",
+            file=sys.stderr,
+        )
     return 0

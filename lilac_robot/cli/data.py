@@ -22,26 +22,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     generate = commands.add_parser("generate", help="scripted-expert task demonstrations plus correction demonstrations in simulation")
     generate.add_argument("--tasks", default=None, help="'all' or comma-separated task ids (default: all)")
     generate.add_argument("--demos-per-task", type=int, default=None, help="expert demonstrations per task (default: 10)")
-    generate.add_argument("--corrections-per-intent", type=int, default=None,
-                          help="correction episodes per correction id (default: 2 x demos-per-task)")
+    generate.add_argument(
+        "--corrections-per-intent", type=int, default=None, help="correction episodes per correction id (default: 2 x demos-per-task)"
+    )
     generate.add_argument("--utterances-per-episode", type=int, default=None, help="phrasings sampled per episode (default: 4)")
-    generate.add_argument("--perturb", type=float, default=None,
-                          help="fraction of the expert's free-space steps pushed off its path in short bursts, so the data "
-                               "holds its recoveries (DART-style; 0 = none; default: data.generation_plan.DEFAULT_PERTURB)")
-    generate.add_argument("--out", type=path_argument, required=True, help="new dataset folder to write (with --resume: the one to complete)")
+    generate.add_argument(
+        "--perturb",
+        type=float,
+        default=None,
+        help="fraction of the expert's free-space steps pushed off its path in short bursts, so the data "
+        "holds its recoveries (DART-style; 0 = none; default: data.generation_plan.DEFAULT_PERTURB)",
+    )
+    generate.add_argument(
+        "--out", type=path_argument, required=True, help="new dataset folder to write (with --resume: the one to complete)"
+    )
     generate.add_argument("--seed", type=int, default=None, help="master seed for scenes and sampling (default: 0)")
-    generate.add_argument("--condition", default=None, help="scene layouts: nominal (random within the documented ranges; default), "
-                          "fixed (one arrangement put back roughly, as in the LILA and LILAC studies) or shifted")
-    generate.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of CPUs; at most one per job and CPU)")
+    generate.add_argument(
+        "--condition",
+        default=None,
+        help="scene layouts: nominal (random within the documented ranges; default), "
+        "fixed (one arrangement put back roughly, as in the LILA and LILAC studies) or shifted",
+    )
+    generate.add_argument(
+        "--workers", type=int, default=None, help="parallel processes (default: number of CPUs; at most one per job and CPU)"
+    )
     generate.add_argument("--resume", action="store_true", help="complete the interrupted dataset at --out with the plan stored in it")
     generate.set_defaults(handler=_generate)
 
     import_lila = commands.add_parser("import-lila", help="convert the public LILA release into a dataset")
-    import_lila.add_argument("lila_dir", type=path_argument, metavar="DIR", help="the LILA folder (holding lila-demonstrations-mturk/ and il-demonstrations-mturk/)")
+    import_lila.add_argument(
+        "lila_dir",
+        type=path_argument,
+        metavar="DIR",
+        help="the LILA folder (holding lila-demonstrations-mturk/ and il-demonstrations-mturk/)",
+    )
     import_lila.add_argument("--out", type=path_argument, required=True, help="new dataset folder to write")
     import_lila.add_argument("--tasks", default="all", help="'all' or comma-separated task ids (default: all)")
-    import_lila.add_argument("--splits", default="lila,il", help="comma-separated splits: lila (15 demonstrations per task, what LILA's "
-                             "models were trained on), il (30 per task) (default: both)")
+    import_lila.add_argument(
+        "--splits",
+        default="lila,il",
+        help="comma-separated splits: lila (15 demonstrations per task, what LILA's "
+        "models were trained on), il (30 per task) (default: both)",
+    )
     import_lila.set_defaults(handler=_import_lila)
 
     export = commands.add_parser("export", help="write a dataset in another format (LeRobotDataset v3.0)")
@@ -50,44 +72,70 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     export.add_argument("--out", type=path_argument, required=True, help="new folder to write (not inside DATASET)")
     export.add_argument("--video", action="store_true", help="also render each simulated episode to videos/observation.images.<camera>/")
     export.add_argument("--cameras", default="front", help="with --video: comma-separated cameras from user, front, top (default: front)")
-    export.add_argument("--dtype", default="float32", choices=("float32", "float64"),
-                        help="float32 (what LeRobot policies read; default) or float64 (every number kept exactly)")
+    export.add_argument(
+        "--dtype",
+        default="float32",
+        choices=("float32", "float64"),
+        help="float32 (what LeRobot policies read; default) or float64 (every number kept exactly)",
+    )
     export.set_defaults(handler=_export)
 
     import_lerobot = commands.add_parser("import-lerobot", help="convert a LeRobotDataset v3.0 of a Franka into a dataset")
-    import_lerobot.add_argument("lerobot_dir", type=path_argument, metavar="DIR", help="the LeRobot dataset folder (holding meta/info.json)")
+    import_lerobot.add_argument(
+        "lerobot_dir", type=path_argument, metavar="DIR", help="the LeRobot dataset folder (holding meta/info.json)"
+    )
     import_lerobot.add_argument("--out", type=path_argument, required=True, help="new dataset folder to write")
     import_lerobot.add_argument("--intent", default=None, help="the intent id of every episode (when the task strings are not intent ids)")
     import_lerobot.add_argument("--intent-map", type=path_argument, default=None, help="JSON file {task string: intent id}")
-    import_lerobot.add_argument("--joint-columns", default=None, help="START:STOP of the 7 joint positions in observation.state "
-                                                                       "(default: the columns named joint_1..joint_7)")
+    import_lerobot.add_argument(
+        "--joint-columns",
+        default=None,
+        help="START:STOP of the 7 joint positions in observation.state (default: the columns named joint_1..joint_7)",
+    )
     import_lerobot.set_defaults(handler=_import_lerobot)
 
-    aggregate = commands.add_parser("aggregate", help="roll simulated users out on a model, label the states they visit with the "
-                                    "expert, add them and retrain, round after round (DAgger)")
+    aggregate = commands.add_parser(
+        "aggregate",
+        help="roll simulated users out on a model, label the states they visit with the "
+        "expert, add them and retrain, round after round (DAgger)",
+    )
     aggregate.add_argument("--data", type=path_argument, required=True, help="the dataset the run was trained on")
-    aggregate.add_argument("--run", type=path_argument, required=True, help="a LILA, LILAC or no-language run (lilac train --out) to roll out")
-    aggregate.add_argument("--out", type=path_argument, required=True, help="new dataset folder: the input episodes plus every round's rollouts")
+    aggregate.add_argument(
+        "--run", type=path_argument, required=True, help="a LILA, LILAC or no-language run (lilac train --out) to roll out"
+    )
+    aggregate.add_argument(
+        "--out", type=path_argument, required=True, help="new dataset folder: the input episodes plus every round's rollouts"
+    )
     aggregate.add_argument("--rounds", type=int, default=3, help="rounds of rollouts (default: 3)")
     aggregate.add_argument("--rollouts", type=int, default=10, help="rollouts per task and round (default: 10)")
-    aggregate.add_argument("--users", default="oracle,population", help="user groups the rollouts cycle through (default: oracle,population)")
+    aggregate.add_argument(
+        "--users", default="oracle,population", help="user groups the rollouts cycle through (default: oracle,population)"
+    )
     aggregate.add_argument("--tasks", default="all", help="'all' or comma-separated task ids (default: all)")
-    aggregate.add_argument("--condition", default="nominal", help="scene condition of the rollouts: nominal (default), fixed or shifted; "
-                           "the one the dataset was generated in")
+    aggregate.add_argument(
+        "--condition",
+        default="nominal",
+        help="scene condition of the rollouts: nominal (default), fixed or shifted; the one the dataset was generated in",
+    )
     aggregate.add_argument("--seed", type=int, default=0, help="seed of the rollouts' scenes and users (default: 0)")
     aggregate.add_argument("--workers", type=int, default=None, help="parallel rollout processes (default: number of CPUs)")
     aggregate.add_argument("--json", action="store_true", help="print the round reports as one JSON object")
     aggregate.set_defaults(handler=_aggregate)
 
-    replay = commands.add_parser("replay", help="replay each task episode's joint trajectory in simulation, in its own recorded scene "
-                                 "(LILA imports: in the lila twin), and report the task success per task")
+    replay = commands.add_parser(
+        "replay",
+        help="replay each task episode's joint trajectory in simulation, in its own recorded scene "
+        "(LILA imports: in the lila twin), and report the task success per task",
+    )
     replay.add_argument("path", type=path_argument, metavar="DATASET", help="a dataset folder")
     replay.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")
     replay.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     replay.set_defaults(handler=_replay)
 
-    twin = commands.add_parser("twin", help="the LILA twin's placements from a LILA import, and the twin estimation's error on "
-                               "generated data (whose layouts are known)")
+    twin = commands.add_parser(
+        "twin",
+        help="the LILA twin's placements from a LILA import, and the twin estimation's error on generated data (whose layouts are known)",
+    )
     twin.add_argument("path", type=path_argument, metavar="DATASET", help="a dataset folder")
     twin.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     twin.set_defaults(handler=_twin)
@@ -109,16 +157,24 @@ def _aggregate(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise UserInputError(f"--workers must be at least 1, got {args.workers}")
-    plan = AggregationPlan(rounds=args.rounds, rollouts_per_task=args.rollouts, users=tuple(u.strip() for u in args.users.split(",") if u.strip()),
-                           tasks=parse_tasks(args.tasks), condition=args.condition, seed=require_seed(args.seed))
+    plan = AggregationPlan(
+        rounds=args.rounds,
+        rollouts_per_task=args.rollouts,
+        users=tuple(u.strip() for u in args.users.split(",") if u.strip()),
+        tasks=parse_tasks(args.tasks),
+        condition=args.condition,
+        seed=require_seed(args.seed),
+    )
     summary = aggregate_dataset(args.data, args.run, plan, args.out, workers=args.workers, progress=not args.json)
     if args.json:
         print(json.dumps(summary, sort_keys=True))
         return 0
     for report in summary["rounds"]:
-        print(f"round {report['round']}: {report['rollouts']} rollouts, unaided success {report['unaided_success_rate']:.0%}, "
-              f"with takeovers {report['assisted_success_rate']:.0%}, {report['takeovers_per_rollout']:.1f} takeovers per rollout, "
-              f"{report['relabelled_steps']} steps relabelled ({report['rollout_s']:.0f} s rolling out, {report['train_s']:.0f} s training)")
+        print(
+            f"round {report['round']}: {report['rollouts']} rollouts, unaided success {report['unaided_success_rate']:.0%}, "
+            f"with takeovers {report['assisted_success_rate']:.0%}, {report['takeovers_per_rollout']:.1f} takeovers per rollout, "
+            f"{report['relabelled_steps']} steps relabelled ({report['rollout_s']:.0f} s rolling out, {report['train_s']:.0f} s training)"
+        )
     print(f"wrote {args.out}: {summary['episodes']} episodes ({summary['aggregated']} aggregated)")
     return 0
 
@@ -152,7 +208,10 @@ def _generate(args: argparse.Namespace) -> int:
             counts = generate_dataset(plan, args.out, workers=args.workers)
     except KeyboardInterrupt:
         if args.out.is_dir():
-            print(f"lilac: the dataset {args.out} is incomplete; finish it with: lilac data generate --resume --out {args.out}", file=sys.stderr)
+            print(
+                f"lilac: the dataset {args.out} is incomplete; finish it with: lilac data generate --resume --out {args.out}",
+                file=sys.stderr,
+            )
         raise
     print(
         f"wrote {counts['episodes']} episodes to {args.out}: {counts['tasks']} task demonstrations "
@@ -172,7 +231,9 @@ def _import_lila(args: argparse.Namespace) -> int:
     from lilac_robot.world.objects import TRACKED_OBJECTS
 
     check_output_folder(args.out, DATASET_KIND, inputs=[args.lila_dir])  # before any reading, so a bad --out costs nothing
-    episodes = convert_lila(read_lila(args.lila_dir, tasks, tuple(s.strip() for s in args.splits.split(",") if s.strip())))  # validates all before writing
+    episodes = convert_lila(
+        read_lila(args.lila_dir, tasks, tuple(s.strip() for s in args.splits.split(",") if s.strip()))
+    )  # validates all before writing
     splits = {split: sum(e.metadata["split"] == split for e in episodes) for split in ("lila", "il")}
     with atomic_directory(args.out, DATASET_KIND, inputs=[args.lila_dir]) as staging:
         extra: dict[str, Any] = {"source": "lila-import", "lila_dir": str(args.lila_dir.resolve()), "splits": splits, "tasks": list(tasks)}
@@ -191,8 +252,10 @@ def _export(args: argparse.Namespace) -> int:
         raise UserInputError("--cameras is empty; name at least one of user, front, top")
     summary = export_lerobot(args.path, args.out, dtype=args.dtype, cameras=cameras)
     videos = f", videos from {', '.join(summary.videos)}" if summary.videos else ""
-    print(f"wrote a LeRobotDataset v3.0 to {args.out}: {summary.episodes} episodes, {summary.frames} frames, {summary.tasks} tasks, "
-          f"{summary.language_events} language events{videos}")
+    print(
+        f"wrote a LeRobotDataset v3.0 to {args.out}: {summary.episodes} episodes, {summary.frames} frames, {summary.tasks} tasks, "
+        f"{summary.language_events} language events{videos}"
+    )
     return 0
 
 
@@ -213,8 +276,11 @@ def _import_lerobot(args: argparse.Namespace) -> int:
             raise UserInputError(f"--intent-map {args.intent_map} is not a readable JSON file of {{task string: intent id}}") from None
         if not isinstance(intent_map, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in intent_map.items()):
             raise UserInputError(f"--intent-map {args.intent_map} must be one JSON object of {{task string: intent id}}")
-    options = ImportOptions(intent=None if args.intent is None else require_intent(args.intent), intent_map=intent_map,
-                            joint_columns=None if args.joint_columns is None else parse_joint_columns(args.joint_columns))
+    options = ImportOptions(
+        intent=None if args.intent is None else require_intent(args.intent),
+        intent_map=intent_map,
+        joint_columns=None if args.joint_columns is None else parse_joint_columns(args.joint_columns),
+    )
     episodes, exported_from = read_lerobot(args.lerobot_dir, options)  # validates everything before writing
     extra: dict[str, Any] = {"source": "lerobot-import", "lerobot_dir": str(args.lerobot_dir.resolve())}
     if exported_from:
@@ -254,7 +320,9 @@ def _twin(args: argparse.Namespace) -> int:
     imported = [e for e in episodes if e.source == "lila-import"]
     seeded = [e for e in episodes if e.seed is not None and e.source == "expert"]
     if not imported and not seeded:
-        raise UserInputError(f"{args.path} holds neither LILA imports nor generated demonstrations; give a dataset of lilac data import-lila or generate")
+        raise UserInputError(
+            f"{args.path} holds neither LILA imports nor generated demonstrations; give a dataset of lilac data import-lila or generate"
+        )
     plan = manifest.get("plan")
     condition = str(plan.get("condition", "nominal")) if isinstance(plan, dict) else "nominal"
     twin = twin_distribution(imported) if imported else None
@@ -267,8 +335,10 @@ def _twin(args: argparse.Namespace) -> int:
             print(f"twin {task} {name}: ({x:.3f}, {y:.3f}) m +- ({sx:.3f}, {sy:.3f}), {z:.3f} m up, yaw {yaw:.1f} +- {syaw:.1f} deg")
     for task, objects in (errors or {}).items():
         for name, row in objects.items():
-            print(f"error {task} {name}: {100 * row['horizontal_median_m']:.1f} cm across, {100 * row['height_median_m']:.1f} cm in height "
-                  f"(median of {row['demonstrations']})")
+            print(
+                f"error {task} {name}: {100 * row['horizontal_median_m']:.1f} cm across, {100 * row['height_median_m']:.1f} cm in height "
+                f"(median of {row['demonstrations']})"
+            )
     return 0
 
 

@@ -19,14 +19,28 @@ from lilac_robot.cli._common import path_argument
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="train LILAC on a small generated dataset and narrate one corrected episode")
-    parser.add_argument("--out", type=path_argument, default=Path("lilac-demo"), help="output folder (default lilac-demo; an earlier demo's is replaced)")
-    parser.add_argument("--cache", type=path_argument, help="cache folder for the dataset and model (default: $LILAC_CACHE_DIR/demo or ~/.cache/lilac-robot/demo)")
+    parser.add_argument(
+        "--out", type=path_argument, default=Path("lilac-demo"), help="output folder (default lilac-demo; an earlier demo's is replaced)"
+    )
+    parser.add_argument(
+        "--cache",
+        type=path_argument,
+        help="cache folder for the dataset and model (default: $LILAC_CACHE_DIR/demo or ~/.cache/lilac-robot/demo)",
+    )
     parser.add_argument("--no-video", action="store_true", help="skip rendering the MP4 (faster)")
     parser.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from lilac_robot.evaluation.demo import DEMO_FILES, DEMO_KIND, choose_demo_episode, demo_cache_dir, ensure_dataset, ensure_run, write_demo_outputs
+    from lilac_robot.evaluation.demo import (
+        DEMO_FILES,
+        DEMO_KIND,
+        choose_demo_episode,
+        demo_cache_dir,
+        ensure_dataset,
+        ensure_run,
+        write_demo_outputs,
+    )
     from lilac_robot.evaluation.runner import EpisodeRunner
     from lilac_robot.folders import atomic_directory, check_output_folder
     from lilac_robot.users.vocabulary import load_vocabulary

@@ -20,10 +20,14 @@ TARGETS = ("latent",)
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("eval", help="evaluate: 'latent' = held-out quality of a run on a dataset")
-    parser.add_argument("target", nargs="?", choices=TARGETS, help="latent: model quality of --run on --data (default: the evaluation harness)")
+    parser.add_argument(
+        "target", nargs="?", choices=TARGETS, help="latent: model quality of --run on --data (default: the evaluation harness)"
+    )
     parser.add_argument("--run", type=path_argument, help="latent: run directory (lilac train --out)")
     parser.add_argument("--data", type=path_argument, help="latent: dataset folder")
-    parser.add_argument("--seed", type=int, default=0, help="latent: seed of the utterance draws and random directions; harness: first scene seed")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="latent: seed of the utterance draws and random directions; harness: first scene seed"
+    )
     add_harness_arguments(parser)
     parser.set_defaults(handler=_run)
 

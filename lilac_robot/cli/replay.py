@@ -25,6 +25,9 @@ def _run(args: argparse.Namespace) -> int:
     report = replay_session(log, args.run)
     if report.logged_limits_ignored:
         ignored = ", ".join(report.logged_limits_ignored)
-        print(f"lilac replay: the log records other safety limits ({ignored}); replayed under this version's, so commands may differ", file=sys.stderr)
+        print(
+            f"lilac replay: the log records other safety limits ({ignored}); replayed under this version's, so commands may differ",
+            file=sys.stderr,
+        )
     print(json.dumps({**asdict(report), "identical": report.identical, "torn_tail": log.torn_tail}, indent=2, sort_keys=True))
     return 0 if report.identical else 1

@@ -24,8 +24,12 @@ CONFIGURATIONS: tuple[tuple[str, str, bool], ...] = (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("retrieval", help="measure utterance retrieval (accepted, intent accuracy, opposite directions) on a vocabulary")
-    parser.add_argument("--run", type=Path, help="run directory whose exemplar index to measure (default: an index of the packaged training phrasings)")
+    parser = subparsers.add_parser(
+        "retrieval", help="measure utterance retrieval (accepted, intent accuracy, opposite directions) on a vocabulary"
+    )
+    parser.add_argument(
+        "--run", type=Path, help="run directory whose exemplar index to measure (default: an index of the packaged training phrasings)"
+    )
     parser.add_argument("--vocab", type=Path, help="labelled paraphrases, vocabulary format (default: lilac_robot/users/vocabulary.json)")
     parser.set_defaults(handler=_run)
 

@@ -24,21 +24,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run = actions.add_parser("run", help="walk one participant through the protocol on the browser console")
     run.add_argument("protocol", help="protocol TOML file, or 'default' for the paper's protocol")
     run.add_argument("--participant", required=True, help="the participant's id (letters, digits, - or _, with a digit: P07); never a name")
-    run.add_argument("--out", type=path_argument, required=True, help="study folder (created, or resumed when it holds this protocol's study)")
+    run.add_argument(
+        "--out", type=path_argument, required=True, help="study folder (created, or resumed when it holds this protocol's study)"
+    )
     run.add_argument("--run", type=path_argument, help="trained run folder with RUN/<method> models for the protocol's model conditions")
-    run.add_argument("--robot", default="sim", choices=("sim", "franka"), help="simulation (trials scored by the task) or a real Franka (scored by the proctor)")
+    run.add_argument(
+        "--robot",
+        default="sim",
+        choices=("sim", "franka"),
+        help="simulation (trials scored by the task) or a real Franka (scored by the proctor)",
+    )
     run.add_argument("--host", help="the Franka's IP address or hostname (with --robot franka)")
     run.add_argument("--port", type=int, default=8080, help="port of the page on 127.0.0.1 (default 8080; the next free one if taken)")
-    run.add_argument("--light", action="store_true", help="draw the arm from its collision hulls, without shadows: for browsers without a GPU")
+    run.add_argument(
+        "--light", action="store_true", help="draw the arm from its collision hulls, without shadows: for browsers without a GPU"
+    )
     run.set_defaults(handler=_run)
 
     simulate = actions.add_parser("simulate", help="run the protocol with simulated participants (rehearsal, pipeline tests)")
     simulate.add_argument("protocol", help="protocol TOML file, or 'default' for the paper's protocol")
     simulate.add_argument("--users", default="population", help="simulated user group: population (round-robin profiles) or oracle")
     simulate.add_argument("--participants", type=int, help="simulated participants sim-01.. (default: the protocol's participants)")
-    simulate.add_argument("--out", type=path_argument, required=True, help="study folder (created, or resumed when it holds this protocol's simulated study)")
-    simulate.add_argument("--run", type=path_argument, help="trained run folder with RUN/<method> models for the protocol's model conditions")
-    simulate.add_argument("--vocab", type=path_argument, help="vocabulary of the simulated users (default: lilac_robot/users/vocabulary.json)")
+    simulate.add_argument(
+        "--out", type=path_argument, required=True, help="study folder (created, or resumed when it holds this protocol's simulated study)"
+    )
+    simulate.add_argument(
+        "--run", type=path_argument, help="trained run folder with RUN/<method> models for the protocol's model conditions"
+    )
+    simulate.add_argument(
+        "--vocab", type=path_argument, help="vocabulary of the simulated users (default: lilac_robot/users/vocabulary.json)"
+    )
     simulate.set_defaults(handler=_simulate)
 
     report = actions.add_parser("report", help="report.md, the Fig. 4 figure, stats.json and CSVs of a study folder")
@@ -85,17 +100,25 @@ def _run(args: argparse.Namespace) -> int:
     from lilac_robot.study.conduct import conduct_participant
     from lilac_robot.study.proctor import ConsoleConductor
 
-    settings = ConsoleSettings(run=args.run, robot=args.robot, host=args.host, control_rate_hz=protocol.control_rate_hz, log_dir=Path(args.out))
+    settings = ConsoleSettings(
+        run=args.run, robot=args.robot, host=args.host, control_rate_hz=protocol.control_rate_hz, log_dir=Path(args.out)
+    )
     app = ConsoleApp(settings, task=protocol.tasks[0], port=args.port, light=args.light)
     try:
         missing = [method for method in protocol.conditions if method not in app.methods]
         if missing:
-            raise UserInputError(f"the console offers no {missing[0]} controller with --run {args.run}; train it or leave it out of the protocol")
+            raise UserInputError(
+                f"the console offers no {missing[0]} controller with --run {args.run}; train it or leave it out of the protocol"
+            )
         study = StudyFolder.open_for_writing(args.out, text, simulated=False, users=None, run=args.run)
         with study.writing():
             participant = study.enrol(args.participant)
             conductor = ConsoleConductor(app, participant)
-            print(f"lilac study: open {app.url} for participant {participant.id}; the Study panel steps through the protocol", file=sys.stderr, flush=True)
+            print(
+                f"lilac study: open {app.url} for participant {participant.id}; the Study panel steps through the protocol",
+                file=sys.stderr,
+                flush=True,
+            )
             ran = conduct_participant(conductor, participant, _progress)
             conductor.finish()
     finally:

@@ -14,8 +14,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=path_argument, required=True, help="the sweep folder: new, or the same SPEC's folder to resume")
     parser.add_argument("--executor", default="local", help="where evaluation episodes run: local (process pool, default) or ray")
     parser.add_argument("--address", default=None, help="ray: the cluster's head node HOST:PORT or 'auto' (default: a private local Ray)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="episode (and generation) processes (default: up to 2 locally, one per cluster CPU on Ray)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="episode (and generation) processes (default: up to 2 locally, one per cluster CPU on Ray)",
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -27,6 +31,8 @@ def _run(args: argparse.Namespace) -> int:
     spec, text = load_spec(args.spec)
     executor, workers = executor_settings(args)
     document = SweepRunner(spec, text, args.out, executor=executor, workers=workers, address=args.address).run()
-    print(f"sweep: {len(document['rows'])} grid points; table {args.out / 'sweep.md'}, {args.out / 'sweep.json'}"
-          + "".join(f", plot {args.out / f'sweep_{axis}.png'}" for axis in document["swept_axes"]))
+    print(
+        f"sweep: {len(document['rows'])} grid points; table {args.out / 'sweep.md'}, {args.out / 'sweep.json'}"
+        + "".join(f", plot {args.out / f'sweep_{axis}.png'}" for axis in document["swept_axes"])
+    )
     return 0

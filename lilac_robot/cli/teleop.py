@@ -30,12 +30,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--video", type=Path, help="also save the scene with the control-space overlay as an .mp4 (simulation)")
     parser.add_argument("--max-seconds", type=float, help="end the session after this many seconds")
     parser.add_argument("--headless", action="store_true", help="no viewer window, even when a display exists")
-    parser.add_argument("--speech-model", type=Path, help="local faster-whisper model folder: speak utterances (push-to-talk on the correction button); needs lilac-robot[speech]")
+    parser.add_argument(
+        "--speech-model",
+        type=Path,
+        help="local faster-whisper model folder: speak utterances (push-to-talk on the correction button); needs lilac-robot[speech]",
+    )
     parser.add_argument("--keep-going", action="store_true", help="in simulation, do not end the session when the task succeeds or fails")
-    parser.add_argument("--takeover", action="store_true", help="the takeover button hands the arm to end-effector control and back "
-                        "(HG-DAgger); lilac, lila and nolang only")
-    parser.add_argument("--record-takeovers", type=path_argument, metavar="DATASET",
-                        help="with --takeover in simulation: append the session to this dataset, labelled by the steps you drove")
+    parser.add_argument(
+        "--takeover",
+        action="store_true",
+        help="the takeover button hands the arm to end-effector control and back (HG-DAgger); lilac, lila and nolang only",
+    )
+    parser.add_argument(
+        "--record-takeovers",
+        type=path_argument,
+        metavar="DATASET",
+        help="with --takeover in simulation: append the session to this dataset, labelled by the steps you drove",
+    )
     parser.set_defaults(handler=_run)
 
 
@@ -73,7 +84,9 @@ def _run(args: argparse.Namespace) -> int:
 
         check_speech_model_folder(args.speech_model)
     if args.takeover and controller_name not in LATENT_METHODS:
-        raise UserInputError(f"--takeover hands a learned control space's arm to end-effector control; use it with --controller lilac, lila or nolang, not {controller_name}")
+        raise UserInputError(
+            f"--takeover hands a learned control space's arm to end-effector control; use it with --controller lilac, lila or nolang, not {controller_name}"
+        )
     if args.record_takeovers is not None and not args.takeover:
         raise UserInputError("--record-takeovers records what you drove after pressing takeover; add --takeover")
     if args.record_takeovers is not None and args.robot != "sim":

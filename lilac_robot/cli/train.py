@@ -26,10 +26,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     for setting in fields(TrainConfig):  # one flag per setting, as TrainConfig declares it
         required = setting.name == "model"  # a run's model is always said, never defaulted
         default = "" if required else f"default {setting.default}"
-        parser.add_argument(f"--{setting.name.replace('_', '-')}", type=FLAG_TYPES[str(setting.type)], required=required,
-                            default=None if required else setting.default, choices=setting.metadata["choices"],
-                            help="; ".join(part for part in (setting.metadata["help"], default) if part))
-    parser.add_argument("--force", action="store_true", help="replace an existing --out run (one lilac train wrote, holding nothing else) once the new run is complete")
+        parser.add_argument(
+            f"--{setting.name.replace('_', '-')}",
+            type=FLAG_TYPES[str(setting.type)],
+            required=required,
+            default=None if required else setting.default,
+            choices=setting.metadata["choices"],
+            help="; ".join(part for part in (setting.metadata["help"], default) if part),
+        )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out run (one lilac train wrote, holding nothing else) once the new run is complete",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="do not write TensorBoard event files into the run folder")
     parser.set_defaults(handler=_run)
@@ -50,9 +59,20 @@ def _run(args: argparse.Namespace) -> int:
     check_output_folder(args.out, RUN_KIND, replace=args.force, inputs=[args.data], legacy_files=RUN_FILES)
     episodes = read_episodes(args.data)
     if args.data.is_dir() and not is_complete(read_manifest(args.data)):
-        print(f"lilac: note: {args.data} is incomplete (its generation was interrupted); lilac data generate --resume --out {args.data} finishes it", file=sys.stderr)
-    metrics = train(episodes, config, args.out, dataset_name=str(args.data), progress=not args.quiet, replace=args.force, inputs=[args.data],
-                    tensorboard=not args.no_tensorboard)
+        print(
+            f"lilac: note: {args.data} is incomplete (its generation was interrupted); lilac data generate --resume --out {args.data} finishes it",
+            file=sys.stderr,
+        )
+    metrics = train(
+        episodes,
+        config,
+        args.out,
+        dataset_name=str(args.data),
+        progress=not args.quiet,
+        replace=args.force,
+        inputs=[args.data],
+        tensorboard=not args.no_tensorboard,
+    )
     summary = {k: v for k, v in metrics.items() if k != "history"}
     print(json.dumps({"run": str(args.out), **summary}, indent=2, sort_keys=True))
     return 0

@@ -24,7 +24,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     render = commands.add_parser("render", help="write a PNG of the scene a task and seed determine")
     render.add_argument("--task", required=True, help="task id (the scene holds every object; the id is validated)")
     render.add_argument("--seed", type=int, default=0, help="scene seed (non-negative)")
-    render.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted, fixed or lila (the twin of the LILA workspace; default nominal)")
+    render.add_argument(
+        "--condition",
+        default="nominal",
+        help="scene layouts: nominal, shifted, fixed or lila (the twin of the LILA workspace; default nominal)",
+    )
     render.add_argument("--camera", choices=CAMERA_CHOICES, default="user")
     render.add_argument("--out", type=path_argument, required=True, help="output PNG path")
     render.set_defaults(handler=_render)
@@ -32,7 +36,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     expert = commands.add_parser("expert", help="run the scripted expert; prints one JSON line per task")
     expert.add_argument("--task", default="all", help="'all' or comma-separated task ids")
     expert.add_argument("--seeds", type=int, default=50, help="seeds 0..N-1 per task")
-    expert.add_argument("--condition", default="nominal", help="scene layouts: nominal, shifted, fixed or lila (the twin of the LILA workspace; default nominal)")
+    expert.add_argument(
+        "--condition",
+        default="nominal",
+        help="scene layouts: nominal, shifted, fixed or lila (the twin of the LILA workspace; default nominal)",
+    )
     expert.add_argument("--rate", type=float, default=10.0, help="control rate, Hz (divides 500, at most 100)")
     expert.add_argument("--video", type=path_argument, default=None, help="folder for one MP4 per episode (must not exist)")
     expert.set_defaults(handler=_expert)
@@ -75,7 +83,9 @@ def _expert(args: argparse.Namespace) -> int:
 
     substeps_per_period(args.rate)  # validates the rate before any output
     if args.rate > MAX_RATE_HZ:
-        raise UserInputError(f"--rate {args.rate:g} Hz is above the session loop's {MAX_RATE_HZ:g} Hz, which the expert runs on; choose a lower rate")
+        raise UserInputError(
+            f"--rate {args.rate:g} Hz is above the session loop's {MAX_RATE_HZ:g} Hz, which the expert runs on; choose a lower rate"
+        )
     if args.video is None:
         _run_expert_table(tasks, args, video_dir=None)
         return 0

@@ -39,14 +39,18 @@ def available_methods(run: Path | None) -> tuple[str, ...]:
         return (str(read_config(Path(run))["model"]["kind"]), "endeff")
     methods = tuple(name for name in MODEL_METHODS if (Path(run) / name / CONFIG_FILE).is_file())
     if not methods:
-        raise UserInputError(f"{run} holds no trained model (no config.json in it or in a folder per controller); give the --out folder of lilac train")
+        raise UserInputError(
+            f"{run} holds no trained model (no config.json in it or in a folder per controller); give the --out folder of lilac train"
+        )
     return methods + ("endeff",)
 
 
 class ConsoleApp:
     """The console server (see the module docstring)."""
 
-    def __init__(self, settings: ConsoleSettings, *, task: str = "pick-banana", port: int = 8080, host: str = "127.0.0.1", light: bool = False) -> None:
+    def __init__(
+        self, settings: ConsoleSettings, *, task: str = "pick-banana", port: int = 8080, host: str = "127.0.0.1", light: bool = False
+    ) -> None:
         """`light`: the arm from its collision hulls, no shadows and no environment lighting, for
         browsers that render WebGL without a GPU (`console.scene_view`)."""
         import viser

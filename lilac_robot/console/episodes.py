@@ -194,7 +194,10 @@ class Episodes:
     def default_log_path(self, request: EpisodeRequest) -> Path:
         """<log folder>/console-YYYYmmdd-HHMMSS-<n>-<task>-<method>.jsonl (a new name each time)."""
         while True:
-            path = self.settings.log_dir / f"console-{time.strftime('%Y%m%d-%H%M%S')}-{next(self._log_numbers)}-{request.task}-{request.method}.jsonl"
+            path = (
+                self.settings.log_dir
+                / f"console-{time.strftime('%Y%m%d-%H%M%S')}-{next(self._log_numbers)}-{request.task}-{request.method}.jsonl"
+            )
             if not path.exists():
                 return path
 
@@ -220,7 +223,9 @@ class Episodes:
             self.console.clear()
             source = ConsoleInput(self.device, self.console, functools.partial(self._use_index, runtime), log)
             self._input, self._request, self._controller = source, request, controller
-            thread = threading.Thread(target=self._run, args=(request, controller, robot, backend, source, log), name="lilac-console-episode", daemon=True)
+            thread = threading.Thread(
+                target=self._run, args=(request, controller, robot, backend, source, log), name="lilac-console-episode", daemon=True
+            )
             self._thread = thread
             thread.start()
             return log_path
@@ -236,7 +241,15 @@ class Episodes:
         header.update(condition=request.condition, label=request.label, index_version=None if runtime is None else runtime.index_version)
         return {**header, **request.header}
 
-    def _run(self, request: EpisodeRequest, controller: Controller, robot: SafetyFilter, backend: Any, source: ConsoleInput, log: SessionLogWriter) -> None:
+    def _run(
+        self,
+        request: EpisodeRequest,
+        controller: Controller,
+        robot: SafetyFilter,
+        backend: Any,
+        source: ConsoleInput,
+        log: SessionLogWriter,
+    ) -> None:
         """The worker thread: the session loop, then the outcome (an "error" outcome, then the
         exception, if the loop itself failed)."""
         started = time.perf_counter()
@@ -261,11 +274,15 @@ class Episodes:
                 if parse is not None:
                     self._emit("parse", parse, request)
 
-            result = run_session(robot, controller, source, log=log, until=first_ending(checks), on_step=on_step, pace_wall_clock=True, end_fields=end_fields)
+            result = run_session(
+                robot, controller, source, log=log, until=first_ending(checks), on_step=on_step, pace_wall_clock=True, end_fields=end_fields
+            )
             if end_fields is not None:
                 verdict = end_fields()["task"]
         except BaseException as error:
-            self._finish(EpisodeOutcome(request, log.path, "error", f"internal error: {error}", 0, 0.0, time.perf_counter() - started, None, None))
+            self._finish(
+                EpisodeOutcome(request, log.path, "error", f"internal error: {error}", 0, 0.0, time.perf_counter() - started, None, None)
+            )
             raise
         finally:
             log.close()
@@ -306,7 +323,9 @@ class Episodes:
         """The language runtime of `method`'s controller (`UserInputError` for one without language)."""
         runtime = language_runtime(self.controller(method))
         if runtime is None:
-            raise UserInputError(f"the {method} controller understands no language, so it has nothing to teach or parse; choose lilac, lila or imitation")
+            raise UserInputError(
+                f"the {method} controller understands no language, so it has nothing to teach or parse; choose lilac, lila or imitation"
+            )
         return runtime
 
     def say(self, text: str, method: str) -> Any:
@@ -324,7 +343,9 @@ class Episodes:
             controller = self._controller if self.running and self._controller is not None else self.controller(method)
             runtime = language_runtime(controller)
             if runtime is None:
-                raise UserInputError(f"the {controller.name} controller understands no language, so it has nothing to teach; choose lilac, lila or imitation")
+                raise UserInputError(
+                    f"the {controller.name} controller understands no language, so it has nothing to teach; choose lilac, lila or imitation"
+                )
             change = make(runtime)
             source = self._input
             if self.running and source is not None and controller is self._controller:

@@ -34,6 +34,7 @@ from typing import Any, Final
 import numpy as np
 
 from lilac_robot.console.episodes import EpisodeOutcome, EpisodeRequest, Episodes
+from lilac_robot.console.parse_view import describe_parse, teach_candidates
 from lilac_robot.console.scene_view import SceneView
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import INTENT_IDS, STOP_INTENT, TASK_IDS
@@ -75,29 +76,6 @@ def client_script_loader() -> str:
     return f'<img alt="" src="data:," style="display:none" onerror="if(!window.lilacConsole){{(new Function(atob(\'{encoded}\')))()}}">'
 
 
-def describe_parse(parse: Any) -> str:
-    """Markdown of what the system understood an utterance as."""
-    if parse is None:
-        return "*Nothing said yet.*"
-    said = f"**You said:** {parse.utterance!r}"
-    if parse.intent == STOP_INTENT:
-        return f"{said}\n\n**Stop**: the arm holds still until the stick is centred or a new instruction is understood."
-    if not parse.accepted:
-        return f"{said}\n\n**Not understood:** {(parse.reason or 'rejected').removeprefix('not understood: ')}\n\nClosest: " + ", ".join(
-            f"*{n.exemplar}* ({n.intent}, {n.similarity:.2f})" for n in parse.closest
-        )
-    via = f" (taught phrase *{parse.taught}*)" if getattr(parse, "taught", None) else ""
-    return (f"{said}\n\n**Understood** as **{parse.intent}**{via}\n\n| exemplar | alpha | similarity |\n|---|---|---|\n"
-            f"| {parse.exemplar} | {parse.alpha:g} | {parse.similarity:.2f} |")  # fmt: skip
-
-
-def teach_candidates(parse: Any, intents: tuple[str, ...]) -> list[str]:
-    """The three closest intents to offer for a parse: its own, then its neighbours', then others."""
-    ordered = [parse.intent] + [n.intent for n in parse.closest] + list(intents)
-    unique = [i for i in dict.fromkeys(ordered) if i in intents and i != STOP_INTENT]
-    return unique[:3]
-
-
 class ConsolePage:
     """Builds the page on `server` and keeps it in step with `episodes` (module docstring)."""
 
@@ -127,7 +105,10 @@ class ConsolePage:
             self.undo_button = gui.add_button("Undo teaching")
             self.teach_result = gui.add_markdown("")
         with gui.add_folder("Drive"):
-            gui.add_html(f'<canvas id="lilac-pad" width="{PAD_PIXELS}" height="{PAD_PIXELS}" style="touch-action:none;display:block;margin:auto"></canvas>' + client_script_loader())
+            gui.add_html(
+                f'<canvas id="lilac-pad" width="{PAD_PIXELS}" height="{PAD_PIXELS}" style="touch-action:none;display:block;margin:auto"></canvas>'
+                + client_script_loader()
+            )
             self.buttons = {name: gui.add_button(label) for name, label in BUTTON_LABELS.items()}
             self.stop_button = gui.add_button("Stop", color="red")
             self.channel = gui.add_text(CHANNEL_LABEL, "")
@@ -339,7 +320,9 @@ class ConsolePage:
         rows = ["| # | task | method | condition | seed | outcome | success | time (s) |", "|---|---|---|---|---|---|---|---|"]
         for number, o in enumerate(self.episodes.outcomes, start=1):
             success = "" if o.success is None else ("yes" if o.success else f"no ({o.failure_cause})")
-            rows.append(f"| {number} | {o.request.task} | {o.request.method} | {o.request.condition} | {o.request.seed} | {o.outcome} | {success} | {o.duration_s:.1f} |")
+            rows.append(
+                f"| {number} | {o.request.task} | {o.request.method} | {o.request.condition} | {o.request.seed} | {o.outcome} | {success} | {o.duration_s:.1f} |"
+            )
         self.table.content = "\n".join(rows)
         self.proctor_note.content = f"Episode ended: {outcome.reason}. Log `{outcome.log_path}`."
         self.status.content = f"Episode ended: {outcome.reason}."
@@ -368,7 +351,11 @@ class ConsolePage:
                 if item.prompt:
                     gui.add_markdown(item.prompt)
                 if item.kind == "choice":
-                    handle = gui.add_button_group(item.label, item.options) if len(item.options) <= 7 else gui.add_dropdown(item.label, item.options)
+                    handle = (
+                        gui.add_button_group(item.label, item.options)
+                        if len(item.options) <= 7
+                        else gui.add_dropdown(item.label, item.options)
+                    )
                 elif item.kind == "slider":
                     handle = gui.add_slider(item.label, item.low, item.high, item.step, item.low)
                 elif item.kind == "text":

@@ -138,7 +138,9 @@ class ConsoleInput(HumanInput):
     index change in force (the controller's runtime `use_index`); `finish(reason)` ends the
     session at the next poll (the proctor's stop)."""
 
-    def __init__(self, device: PageDevice, console: PageConsole, apply_index: Callable[[Any], None], log: SessionLogWriter | None = None) -> None:
+    def __init__(
+        self, device: PageDevice, console: PageConsole, apply_index: Callable[[Any], None], log: SessionLogWriter | None = None
+    ) -> None:
         super().__init__(device, console)
         self._apply_index = apply_index
         self._log = log

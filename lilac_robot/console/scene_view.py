@@ -61,9 +61,17 @@ class SceneView:
         server.initial_camera.position = eye
         server.initial_camera.look_at = target
         self._arrows = server.scene.add_arrows(
-            "/control_space/arrows", _HIDDEN, _RGB[0], shaft_radius=SHAFT_RADIUS_M, head_radius=HEAD_RADIUS_M, head_length=HEAD_LENGTH_M, visible=False
+            "/control_space/arrows",
+            _HIDDEN,
+            _RGB[0],
+            shaft_radius=SHAFT_RADIUS_M,
+            head_radius=HEAD_RADIUS_M,
+            head_length=HEAD_LENGTH_M,
+            visible=False,
         )
-        self._arcs = server.scene.add_line_segments("/control_space/arcs", _HIDDEN, np.zeros((1, 2, 3), dtype=np.uint8), thickness=ARC_THICKNESS_M, visible=False)
+        self._arcs = server.scene.add_line_segments(
+            "/control_space/arcs", _HIDDEN, np.zeros((1, 2, 3), dtype=np.uint8), thickness=ARC_THICKNESS_M, visible=False
+        )
         mujoco.mj_kinematics(self._model, self._data)
         self._scene.update_from_mjdata(self._data)
 

@@ -186,7 +186,9 @@ class LatentActionController:
         basis = twist_basis(self.model.action_space, observation, action_basis, self._to_twist)
         joint_basis = action_basis * self._to_twist if self.model.action_space == "joint-delta" else None
         label = "no language" if parse is None else f"{'correction' if len(self.stack) > 1 else 'instruction'}: {parse.utterance}"
-        space = ControlSpace(basis_twist_base=basis, label=label, utterance=None if parse is None else parse.utterance, basis_joint=joint_basis)
+        space = ControlSpace(
+            basis_twist_base=basis, label=label, utterance=None if parse is None else parse.utterance, basis_joint=joint_basis
+        )
         self._space_cache = (observation, parse, space)
         return space
 

@@ -120,4 +120,6 @@ def sample_motion(intent: str, task: str, rng: np.random.Generator) -> Correctio
     """Random speed and duration for `intent`, started during a demonstration of `task`."""
     rotational = intent in ("twist-left", "twist-right", "tilt-cup")
     speed = float(rng.uniform(*(ANGULAR_SPEED_RAD_S if rotational else LINEAR_SPEED_M_S)))
-    return CorrectionMotion(intent, speed, float(rng.uniform(*DURATION_S)), TASK_SPECS[task].target if intent == "tilt-cup" and TASK_SPECS[task].pours else None)
+    return CorrectionMotion(
+        intent, speed, float(rng.uniform(*DURATION_S)), TASK_SPECS[task].target if intent == "tilt-cup" and TASK_SPECS[task].pours else None
+    )

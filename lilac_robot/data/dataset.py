@@ -36,6 +36,7 @@ EPISODES_DIR = "episodes"
 EPISODE_SUFFIX = ".hdf5"
 DATASET_KIND = "dataset"  # the output kind of a dataset written whole (`folders.atomic_directory`)
 
+
 def read_manifest(dataset_dir: Path) -> dict[str, Any]:
     """The parsed `dataset.json` of `dataset_dir`, schema-checked; `UserInputError` if absent or invalid."""
     manifest_path = Path(dataset_dir) / MANIFEST_NAME
@@ -82,7 +83,9 @@ def iter_episodes(path: Path) -> Iterator[Episode]:
     for file in episode_files(path):
         episode = read_episode_file(file)
         if episode.object_names != manifest["object_names"]:
-            raise UserInputError(f"{file} tracks objects {list(episode.object_names)} but its dataset declares {list(manifest['object_names'])}")
+            raise UserInputError(
+                f"{file} tracks objects {list(episode.object_names)} but its dataset declares {list(manifest['object_names'])}"
+            )
         yield episode
 
 
@@ -231,9 +234,7 @@ class EpisodeWriter:
         fsync_directory(self.path / EPISODES_DIR)
         self._next_index = keep
 
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, traceback: TracebackType | None
-    ) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, traceback: TracebackType | None) -> None:
         if self._lock_fd is not None:
             os.close(self._lock_fd)
             self._lock_fd = None

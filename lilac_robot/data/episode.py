@@ -140,7 +140,9 @@ class Episode:
             raise UserInputError(f"{where} has unknown source {self.source!r}; valid sources are: {', '.join(SOURCES)}")
         low_rate, high_rate = CONTROL_RATE_RANGE_HZ
         if not low_rate <= self.control_rate_hz <= high_rate:
-            raise UserInputError(f"{where} has control rate {self.control_rate_hz} Hz; it must be between {low_rate:g} and {high_rate:g} Hz")
+            raise UserInputError(
+                f"{where} has control rate {self.control_rate_hz} Hz; it must be between {low_rate:g} and {high_rate:g} Hz"
+            )
         if not isinstance(self.metadata, dict):
             raise UserInputError(f"{where} has metadata of type {type(self.metadata).__name__}; it must be a JSON object")
         num_steps = self.num_steps
@@ -160,20 +162,28 @@ class Episode:
             if not np.all(np.isfinite(array)):
                 raise UserInputError(f"{where} has non-finite values in {name}; every number must be finite")
             if name.startswith("actions_"):
-                low, high, unit = -speed_bound, speed_bound, f"per step (|a| x {self.control_rate_hz:g} Hz <= {MAX_ACTION_SPEED:g} m/s or rad/s)"
+                low, high, unit = (
+                    -speed_bound,
+                    speed_bound,
+                    f"per step (|a| x {self.control_rate_hz:g} Hz <= {MAX_ACTION_SPEED:g} m/s or rad/s)",
+                )
             elif name in _BOUNDS:
                 low, high, unit = _BOUNDS[name]
             else:
                 continue  # ee_quat: the unit-norm check below
             if array.size and (array.min() < low or array.max() > high):
                 worst = array.min() if array.min() < low else array.max()
-                raise UserInputError(f"{where} has {name} value {worst:g}, outside the plausible range {low:g} to {high:g} {unit}; the data is corrupt")
+                raise UserInputError(
+                    f"{where} has {name} value {worst:g}, outside the plausible range {low:g} to {high:g} {unit}; the data is corrupt"
+                )
         if self.labels not in LABEL_KINDS:
             raise UserInputError(f"{where} has metadata labels {self.labels!r}; it must be one of: {', '.join(LABEL_KINDS)}")
         if self.intervention is not None:
             flags = np.asarray(self.intervention)
             if flags.shape != (num_steps,) or flags.dtype.kind not in "biu" or not np.isin(flags, (0, 1)).all():
-                raise UserInputError(f"{where} has intervention flags of shape {flags.shape} and type {flags.dtype}; they must be T = {num_steps} values of 0 or 1")
+                raise UserInputError(
+                    f"{where} has intervention flags of shape {flags.shape} and type {flags.dtype}; they must be T = {num_steps} values of 0 or 1"
+                )
         if self.labels == "intervention" and not self.intervened.any():
             raise UserInputError(f"{where} is labelled by its interventions but flags none; it holds no supervision")
         if np.max(np.abs(np.linalg.norm(self.ee_quat, axis=1) - 1.0)) > 1e-3:

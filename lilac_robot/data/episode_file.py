@@ -190,6 +190,8 @@ def read_episode_file(path: Path) -> Episode:
     except FileNotFoundError:
         raise UserInputError(f"{path} does not exist; check the dataset path") from None
     except (OSError, KeyError, ValueError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise UserInputError(f"{path} is corrupt or truncated ({type(error).__name__}: {error}); delete it or regenerate the episode") from None
+        raise UserInputError(
+            f"{path} is corrupt or truncated ({type(error).__name__}: {error}); delete it or regenerate the episode"
+        ) from None
     episode.validate(where=str(path))
     return episode

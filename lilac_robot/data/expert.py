@@ -151,7 +151,6 @@ def _funnel_height(ratio: float, overshoot: float, apex: float, cap: float) -> f
     return min(cap, apex * min(1.0, max(0.0, 2.0 * ratio - 1.0)) + FUNNEL_SLOPE * max(0.0, overshoot))
 
 
-
 class ScriptedExpert:
     """Solves one task from privileged observations; `act` once per control step.
 
@@ -162,8 +161,19 @@ class ScriptedExpert:
     """
 
     PHASES: Final[tuple[str, ...]] = (
-        "open-gripper", "approach", "descend", "close", "lift", "transport", "lower", "release",
-        "retreat", "tilt", "pour", "untilt", "done",
+        "open-gripper",
+        "approach",
+        "descend",
+        "close",
+        "lift",
+        "transport",
+        "lower",
+        "release",
+        "retreat",
+        "tilt",
+        "pour",
+        "untilt",
+        "done",
     )
 
     def __init__(self, task_id: str, control_rate_hz: float = 10.0):
@@ -212,8 +222,11 @@ class ScriptedExpert:
         tcp = obs.ee_position_base
         yaw_error = abs(wrap_half_turn(grasp.yaw - hand_yaw(obs)))
         closing = self.phase == "close"
-        at_grasp = ((np.linalg.norm(grasp.point - tcp) < CLOSING_DRIFT_M and yaw_error < CLOSING_YAW_DRIFT_RAD) if closing
-                    else straddles(obs, grasp, yaw_error))
+        at_grasp = (
+            (np.linalg.norm(grasp.point - tcp) < CLOSING_DRIFT_M and yaw_error < CLOSING_YAW_DRIFT_RAD)
+            if closing
+            else straddles(obs, grasp, yaw_error)
+        )
         if at_grasp and obs.gripper_width > missed_grasp_width_m(grasp):
             return self._go(obs, "close", grasp.point, _hand_down(grasp.yaw), GRIPPER_CLOSED, V_FINE)
         if obs.gripper_width < OPEN_WIDTH_M:
@@ -226,8 +239,9 @@ class ScriptedExpert:
         along_closing, along_pad = grasp_frame_offsets(grasp, grasp.point - tcp)
         closing_room = closing_tolerance(grasp)
         ratio = max(abs(along_closing) / closing_room, yaw_error / grasp.yaw_tolerance)
-        overshoot = (math.hypot(max(0.0, abs(along_closing) - closing_room), max(0.0, abs(along_pad) - grasp.pad_tolerance))
-                     + YAW_AS_OFFSET_M_PER_RAD * max(0.0, yaw_error - grasp.yaw_tolerance))
+        overshoot = math.hypot(
+            max(0.0, abs(along_closing) - closing_room), max(0.0, abs(along_pad) - grasp.pad_tolerance)
+        ) + YAW_AS_OFFSET_M_PER_RAD * max(0.0, yaw_error - grasp.yaw_tolerance)
         apex = grasp.rises_above + FINGERTIPS_BELOW_TCP_M + STRADDLE_MARGIN_M
         height = _funnel_height(ratio, overshoot, apex, HOVER_M)
         target = np.array([grasp.point[0], grasp.point[1], grasp.point[2] + height])
@@ -252,8 +266,15 @@ class ScriptedExpert:
             return carrying
         return self._hold(obs, "release", GRIPPER_OPEN)
 
-    def _carry(self, obs: Observation, target: np.ndarray, hand_quat: np.ndarray, tolerance: float, apex: float,
-               height_tolerance: float = RELEASE_HEIGHT_M) -> Command | None:
+    def _carry(
+        self,
+        obs: Observation,
+        target: np.ndarray,
+        hand_quat: np.ndarray,
+        tolerance: float,
+        apex: float,
+        height_tolerance: float = RELEASE_HEIGHT_M,
+    ) -> Command | None:
         """Holding: lift the object clear, carry it over the target and lower it onto `target` along a
         funnel; None once its origin is within `tolerance` sideways and `height_tolerance` of `target`.
 
@@ -297,8 +318,9 @@ class ScriptedExpert:
         if not tilted and self.phase not in ("tilt", "pour"):
             cup_target = frame.edge_target - objects.CUP.outer_radius * frame.direction
             cup_target[2] -= objects.CUP.height
-            carrying = self._carry(obs, cup_target, self._upright_hand(obs, frame), POUR_PLACE_TOLERANCE_M, PLACE_CLEARANCE_M,
-                                   POUR_START_HEIGHT_M)
+            carrying = self._carry(
+                obs, cup_target, self._upright_hand(obs, frame), POUR_PLACE_TOLERANCE_M, PLACE_CLEARANCE_M, POUR_START_HEIGHT_M
+            )
             if carrying is not None:
                 return carrying
         if frame.tilt < POUR_ANGLE_RAD - math.radians(3.0) and self._pour_steps == 0:
@@ -324,7 +346,16 @@ class ScriptedExpert:
         return Command(twist_base=np.concatenate([_clip_norm(linear, V_MAX), angular]), gripper=GRIPPER_CLOSED)
 
     # ------------------------------------------------------------------ control law
-    def _go(self, obs: Observation, phase: str, position: np.ndarray, quat: np.ndarray, gripper: float, v_max: float = V_MAX, w_max: float = W_MAX) -> Command:
+    def _go(
+        self,
+        obs: Observation,
+        phase: str,
+        position: np.ndarray,
+        quat: np.ndarray,
+        gripper: float,
+        v_max: float = V_MAX,
+        w_max: float = W_MAX,
+    ) -> Command:
         self.phase = phase
         linear = _clip_norm(K_LIN * (np.asarray(position) - obs.ee_position_base), v_max)
         angular = _clip_norm(K_ROT * rotations.rotvec(rotations.multiply(quat, rotations.inverse(obs.ee_quat_base))), w_max)

@@ -105,8 +105,13 @@ def straddles(obs: Observation, grasp: Grasp, yaw_error: float) -> bool:
     along_closing, along_pad = grasp_frame_offsets(grasp, offset)
     hand_axis = rotations.rotate(obs.ee_quat_base, rotations.Z_AXIS)
     tilt = math.acos(max(-1.0, min(1.0, -float(hand_axis[2]))))
-    return (abs(along_closing) <= closing_tolerance(grasp) and abs(along_pad) <= grasp.pad_tolerance
-            and abs(float(offset[2])) <= STRADDLE_HEIGHT_M and yaw_error <= grasp.yaw_tolerance and tilt <= 2 * TILT_DEADBAND_RAD)
+    return (
+        abs(along_closing) <= closing_tolerance(grasp)
+        and abs(along_pad) <= grasp.pad_tolerance
+        and abs(float(offset[2])) <= STRADDLE_HEIGHT_M
+        and yaw_error <= grasp.yaw_tolerance
+        and tilt <= 2 * TILT_DEADBAND_RAD
+    )
 
 
 def missed_grasp_width_m(grasp: Grasp) -> float:
@@ -132,7 +137,10 @@ def pour_frame(task_id: str, obs: Observation) -> PourFrame:
     reach = max(math.hypot(target[0], target[1]), 1e-9)
     tangent = np.array([-target[1], target[0], 0.0]) / reach  # a sideways pour turns the wrist, not the elbow
     edge_z = target[2] + shape.height + POUR_EDGE_ABOVE_RIM_M
-    direction = max((-tangent, tangent), key=lambda d: wrist_clearance(obs, target_name, target + POUR_WRIST_ALONG_M * d, edge_z - POUR_WRIST_BELOW_EDGE_M))
+    direction = max(
+        (-tangent, tangent),
+        key=lambda d: wrist_clearance(obs, target_name, target + POUR_WRIST_ALONG_M * d, edge_z - POUR_WRIST_BELOW_EDGE_M),
+    )
     axis = rotations.cross(rotations.Z_AXIS, direction)
     cup_axis = rotations.rotate(obs.object_quats_base["cup"], rotations.Z_AXIS)
     tilt = math.atan2(float(cup_axis @ direction), float(cup_axis[2]))
@@ -188,7 +196,14 @@ def grasp_for(task_id: str, obs: Observation, pour: PourFrame | None = None) -> 
     below_rim = 0.02
     point = position + rotations.rotate(quat, [0.0, 0.0, objects.CUP.height - below_rim])
     axis = (pour or pour_frame(task_id, obs)).axis
-    return Grasp(point, grasp_yaw_near(hand, math.atan2(axis[1], axis[0])), 2 * objects.CUP.outer_radius, below_rim, CUP_YAW_TOLERANCE_RAD, CUP_PAD_TOLERANCE_M)
+    return Grasp(
+        point,
+        grasp_yaw_near(hand, math.atan2(axis[1], axis[0])),
+        2 * objects.CUP.outer_radius,
+        below_rim,
+        CUP_YAW_TOLERANCE_RAD,
+        CUP_PAD_TOLERANCE_M,
+    )
 
 
 # The tall objects the tilted wrist could hit: name -> (footprint radius, top above the body origin), m.

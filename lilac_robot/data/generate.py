@@ -108,8 +108,11 @@ class _Worker:
             observation = robot.reset(seed)
             expert = ScriptedExpert(job.task)
             expert.reset(observation)
-            perturbation = Perturbation(self.plan.perturb, self.plan.control_rate_hz,
-                                        np.random.default_rng([self.plan.seed, job.task_index, job.demo_index, attempt, 1]))
+            perturbation = Perturbation(
+                self.plan.perturb,
+                self.plan.control_rate_hz,
+                np.random.default_rng([self.plan.seed, job.task_index, job.demo_index, attempt, 1]),
+            )
             observations, grippers, snapshots, phases = [observation], [], [], []
             gripper = 0.0
             for step in range(self.plan.max_task_steps):
@@ -141,9 +144,15 @@ class _Worker:
             "perturbed_steps": perturbation.bursts,
         }
         episode = episode_from_observations(
-            observations, grippers, intent=job.task, source="expert", control_rate_hz=self.plan.control_rate_hz,
-            object_names=TRACKED_OBJECTS, utterances=sample_utterances(self.phrasings, job.task, self.plan.utterances_per_episode, rng),
-            seed=seed, metadata=metadata,
+            observations,
+            grippers,
+            intent=job.task,
+            source="expert",
+            control_rate_hz=self.plan.control_rate_hz,
+            object_names=TRACKED_OBJECTS,
+            utterances=sample_utterances(self.phrasings, job.task, self.plan.utterances_per_episode, rng),
+            seed=seed,
+            metadata=metadata,
         )
         return episode, snapshots, seed
 
@@ -180,10 +189,16 @@ class _Worker:
             if motion.pour_target is not None:
                 metadata["pour_target"] = motion.pour_target
             return episode_from_observations(
-                observations, [snapshot.gripper] * len(observations), intent=intent, source="expert",
-                control_rate_hz=self.plan.control_rate_hz, object_names=TRACKED_OBJECTS,
+                observations,
+                [snapshot.gripper] * len(observations),
+                intent=intent,
+                source="expert",
+                control_rate_hz=self.plan.control_rate_hz,
+                object_names=TRACKED_OBJECTS,
                 utterances=sample_utterances(self.phrasings, intent, self.plan.utterances_per_episode, rng),
-                seed=seed, metadata=metadata, keep_last=False,
+                seed=seed,
+                metadata=metadata,
+                keep_last=False,
             )
         return None
 
@@ -220,8 +235,14 @@ DESCRIPTION = "scripted-expert demonstrations and corrections"
 
 
 def _manifest_fields(plan: GenerationPlan) -> dict[str, Any]:
-    return {"source": "expert", "seed": plan.seed, "tasks": list(plan.tasks), "plan": dataclasses.asdict(plan), "complete": False,
-            "progress": {"jobs": 0, "episodes": 0}}
+    return {
+        "source": "expert",
+        "seed": plan.seed,
+        "tasks": list(plan.tasks),
+        "plan": dataclasses.asdict(plan),
+        "complete": False,
+        "progress": {"jobs": 0, "episodes": 0},
+    }
 
 
 def generate_dataset(plan: GenerationPlan, out: Path, *, workers: int | None = None, progress: bool = True) -> dict[str, Any]:
@@ -233,8 +254,12 @@ def generate_dataset(plan: GenerationPlan, out: Path, *, workers: int | None = N
     incomplete, and `resume_dataset` completes it.
     """
     plan.validate()
-    require_disk(Path(out).parent, plan.minimum_bytes(), f"a dataset of {plan.episodes_planned()} episodes",
-                 "plan fewer demonstrations or choose a disk with more room")
+    require_disk(
+        Path(out).parent,
+        plan.minimum_bytes(),
+        f"a dataset of {plan.episodes_planned()} episodes",
+        "plan fewer demonstrations or choose a disk with more room",
+    )
     make_new_folder(Path(out))
     with EpisodeWriter(out, TRACKED_OBJECTS, description=DESCRIPTION, manifest_extra=_manifest_fields(plan)) as writer:
         return _write_jobs(plan, writer, 0, workers, progress)
@@ -250,19 +275,28 @@ def resume_dataset(out: Path, *, workers: int | None = None, progress: bool = Tr
             if manifest.get("source") != "expert":
                 raise KeyError("source")
             plan = GenerationPlan(**{**manifest["plan"], "tasks": tuple(manifest["plan"]["tasks"])})
-            done_jobs, done_episodes = int(manifest.get("progress", {}).get("jobs", 0)), int(manifest.get("progress", {}).get("episodes", 0))
+            done_jobs, done_episodes = (
+                int(manifest.get("progress", {}).get("jobs", 0)),
+                int(manifest.get("progress", {}).get("episodes", 0)),
+            )
         except (KeyError, TypeError, ValueError, AttributeError):
-            raise UserInputError(f"{out} was not written by lilac data generate (its manifest has no generation plan), so it cannot be resumed") from None
+            raise UserInputError(
+                f"{out} was not written by lilac data generate (its manifest has no generation plan), so it cannot be resumed"
+            ) from None
         if is_complete(manifest):
             return {"episodes": 0, "tasks": 0, "failed_tasks": 0, "corrections": 0, "corrections_skipped": 0, "already_complete": True}
         plan.validate()
         jobs = plan_jobs(plan)
         if not 0 <= done_jobs <= len(jobs) or not 0 <= done_episodes <= writer.next_index:
-            raise UserInputError(f"{out}'s manifest records progress {manifest.get('progress')} that its files do not match; it cannot be resumed")
+            raise UserInputError(
+                f"{out}'s manifest records progress {manifest.get('progress')} that its files do not match; it cannot be resumed"
+            )
         cut_short = episode_files(out)[done_episodes:]
         if cut_short and (done_jobs == len(jobs) or not all(_belongs_to(read_episode_file(f), jobs[done_jobs]) for f in cut_short)):
-            raise UserInputError(f"{out} holds episodes after its recorded progress that its plan did not write (added by lilac record?); "
-                                 "it cannot be resumed without deleting them")
+            raise UserInputError(
+                f"{out} holds episodes after its recorded progress that its plan did not write (added by lilac record?); "
+                "it cannot be resumed without deleting them"
+            )
         writer.truncate(done_episodes)  # the episodes of the job that was cut short
         return _write_jobs(plan, writer, done_jobs, workers, progress)
 
@@ -282,7 +316,11 @@ def _write_jobs(plan: GenerationPlan, writer: EpisodeWriter, start: int, workers
     planned = sum(1 + len(jobs[i].corrections) for i in indices)
     counts = {"episodes": 0, "tasks": 0, "failed_tasks": 0, "corrections": 0, "corrections_skipped": 0, "already_complete": False}
     results = run_jobs(plan, (jobs[i] for i in indices), cap_workers(workers, len(indices)))
-    with deferred_interrupt() as interrupt, contextlib.closing(results), tqdm(total=planned, desc="generating episodes", unit="episode", disable=not progress) as bar:
+    with (
+        deferred_interrupt() as interrupt,
+        contextlib.closing(results),
+        tqdm(total=planned, desc="generating episodes", unit="episode", disable=not progress) as bar,
+    ):
         for index, episodes in zip(indices, results, strict=True):
             job = jobs[index]
             for episode in episodes:

@@ -54,9 +54,11 @@ class GenerationPlan:
         unknown = [t for t in self.tasks if t not in TASK_IDS]
         if unknown or not self.tasks:
             raise UserInputError(f"unknown task id {unknown[0] if unknown else ''!r}; choose 'all' or any of: {', '.join(TASK_IDS)}")
-        for option, value, low, high in (("demos-per-task", self.demos_per_task, 1, MAX_DEMOS_PER_TASK),
-                                         ("corrections-per-intent", self.corrections_per_intent, 0, MAX_CORRECTIONS_PER_INTENT),
-                                         ("utterances-per-episode", self.utterances_per_episode, 1, MAX_UTTERANCES_PER_EPISODE)):
+        for option, value, low, high in (
+            ("demos-per-task", self.demos_per_task, 1, MAX_DEMOS_PER_TASK),
+            ("corrections-per-intent", self.corrections_per_intent, 0, MAX_CORRECTIONS_PER_INTENT),
+            ("utterances-per-episode", self.utterances_per_episode, 1, MAX_UTTERANCES_PER_EPISODE),
+        ):
             if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
                 raise UserInputError(f"--{option} must be a whole number from {low} to {high}, got {value}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -72,8 +74,10 @@ class GenerationPlan:
 
     def minimum_bytes(self) -> int:
         """A lower bound of the dataset's size on disk."""
-        return (len(self.tasks) * self.demos_per_task * MIN_TASK_EPISODE_BYTES
-                + self.corrections_per_intent * len(self.correction_intents()) * MIN_CORRECTION_EPISODE_BYTES)
+        return (
+            len(self.tasks) * self.demos_per_task * MIN_TASK_EPISODE_BYTES
+            + self.corrections_per_intent * len(self.correction_intents()) * MIN_CORRECTION_EPISODE_BYTES
+        )
 
     def correction_intents(self) -> tuple[str, ...]:
         """The pure corrections, plus each in-between one whose source task is planned."""
@@ -106,8 +110,10 @@ class JobPlan(Sequence[DemoJob]):
 
     def __init__(self, plan: GenerationPlan) -> None:
         self.plan = plan
-        self._intents = tuple((intent, tuple(t for t, task in enumerate(plan.tasks) if task in IN_BETWEEN_SOURCE_TASKS.get(intent, plan.tasks)))
-                              for intent in plan.correction_intents())
+        self._intents = tuple(
+            (intent, tuple(t for t, task in enumerate(plan.tasks) if task in IN_BETWEEN_SOURCE_TASKS.get(intent, plan.tasks)))
+            for intent in plan.correction_intents()
+        )
 
     def __len__(self) -> int:
         return len(self.plan.tasks) * self.plan.demos_per_task

@@ -7,10 +7,7 @@ built beside `DIR` and renamed into place when complete (`folders.atomic_directo
 `LEROBOT_KIND`), so a failed or interrupted export leaves nothing behind; `DIR` may not lie inside
 the dataset.
 
-Statistics (`meta/stats.json`, and per episode in `meta/episodes`): for every numeric feature, per
-dimension, min, max, mean, std (population), count and the q01 ... q99 quantiles (numpy's linear
-interpolation), over all frames; for videos, per colour channel of pixel values scaled to [0, 1],
-shaped (3, 1, 1) as LeRobot stores image statistics.
+Statistics (`meta/stats.json`, and per episode in `meta/episodes`): `data.lerobot_stats`.
 """
 
 from __future__ import annotations
@@ -27,6 +24,14 @@ import pyarrow.parquet as pq
 
 from lilac_robot import __version__
 from lilac_robot.data import lerobot_format as fmt
+from lilac_robot.data.lerobot_stats import (
+    BOOKKEEPING,
+    bookkeeping_statistics,
+    image_statistics,
+    merge_image_statistics,
+    row_stats,
+    statistics,
+)
 from lilac_robot.data.dataset import read_episodes, read_manifest
 from lilac_robot.data.episode import Episode
 from lilac_robot.errors import UserInputError
@@ -57,34 +62,6 @@ def _fps(episodes: Sequence[Episode], where: Path) -> int:
     return int(rates[0])
 
 
-def _statistics(values: np.ndarray) -> dict[str, list]:
-    """The statistics of the module docstring over rows of `values` (n, d)."""
-    rows = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
-    stats: dict[str, list] = {
-        "min": rows.min(axis=0).tolist(), "max": rows.max(axis=0).tolist(), "mean": rows.mean(axis=0).tolist(),
-        "std": rows.std(axis=0).tolist(), "count": [int(len(rows))],
-    }
-    for q in fmt.QUANTILES:
-        stats[f"q{int(round(q * 100)):02d}"] = np.quantile(rows, q, axis=0).tolist()
-    return stats
-
-
-BOOKKEEPING = ("timestamp", "frame_index", "episode_index", "index", "task_index")
-
-
-def _bookkeeping_statistics(columns: dict[str, np.ndarray]) -> dict[str, dict[str, list]]:
-    """Statistics of LeRobot's per-frame bookkeeping columns and of the (all false) intervention flag."""
-    frames = len(next(iter(columns.values())))
-    return {fmt.INTERVENTION_KEY: _statistics(np.zeros((frames, 1)))} | {name: _statistics(values[:, None]) for name, values in columns.items()}
-
-
-def _image_statistics(frames: np.ndarray) -> dict[str, list]:
-    """Per-channel statistics of uint8 frames (n, h, w, 3), pixel values scaled to [0, 1], shaped (3, 1, 1)."""
-    pixels = frames.reshape(-1, 3).astype(np.float64) / 255.0
-    flat = _statistics(pixels)
-    return {key: ([[[v]] for v in value] if key != "count" else [int(len(frames))]) for key, value in flat.items()}
-
-
 def _utterance_texts(episode: Episode) -> list[str]:
     return [u.text for u in episode.utterances]
 
@@ -103,11 +80,15 @@ def _frame_arrays(episode: Episode) -> dict[str, np.ndarray]:
 
 def _language_rows(episode: Episode) -> tuple[list[dict], list[dict]]:
     """(persistent rows for every frame, event rows of frame 0) of the layout in `lerobot_format`."""
-    persistent = [{"role": "user", "content": text, "style": fmt.TASK_AUG_STYLE, "timestamp": 0.0, "camera": None, "tool_calls": None}
-                  for text in _utterance_texts(episode)]
+    persistent = [
+        {"role": "user", "content": text, "style": fmt.TASK_AUG_STYLE, "timestamp": 0.0, "camera": None, "tool_calls": None}
+        for text in _utterance_texts(episode)
+    ]
     events = []
     if episode.intent not in TASK_IDS and episode.utterances:
-        events.append({"role": "user", "content": episode.utterances[0].text, "style": fmt.INTERJECTION_STYLE, "camera": None, "tool_calls": None})
+        events.append(
+            {"role": "user", "content": episode.utterances[0].text, "style": fmt.INTERJECTION_STYLE, "camera": None, "tool_calls": None}
+        )
     return persistent, events
 
 
@@ -143,10 +124,18 @@ def _features(dtype: str, object_names: Sequence[str], cameras: Sequence[str], v
     for camera in cameras:
         info = video_info[camera]
         features[fmt.IMAGE_KEY_PREFIX + camera] = {
-            "dtype": "video", "shape": [info["video.height"], info["video.width"], 3], "names": ["height", "width", "channels"], "info": info,
+            "dtype": "video",
+            "shape": [info["video.height"], info["video.width"], 3],
+            "names": ["height", "width", "channels"],
+            "info": info,
         }
-    features |= {"timestamp": _scalar_feature("float32"), "frame_index": _scalar_feature("int64"), "episode_index": _scalar_feature("int64"),
-                 "index": _scalar_feature("int64"), "task_index": _scalar_feature("int64")}
+    features |= {
+        "timestamp": _scalar_feature("float32"),
+        "frame_index": _scalar_feature("int64"),
+        "episode_index": _scalar_feature("int64"),
+        "index": _scalar_feature("int64"),
+        "task_index": _scalar_feature("int64"),
+    }
     return features
 
 
@@ -155,7 +144,9 @@ def _tasks_table(tasks: Sequence[str]) -> pa.Table:
     table = pa.table({"task_index": pa.array(range(len(tasks)), type=pa.int64()), "task": pa.array(list(tasks), type=pa.string())})
     pandas_metadata = {
         "index_columns": ["task"],
-        "column_indexes": [{"name": None, "field_name": None, "pandas_type": "unicode", "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
+        "column_indexes": [
+            {"name": None, "field_name": None, "pandas_type": "unicode", "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}
+        ],
         "columns": [
             {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": None},
             {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": None},
@@ -176,13 +167,22 @@ class _Videos:
 
         self.cameras = tuple(cameras)
         self.fps = fps
-        self.paths = {camera: root / fmt.VIDEO_PATH.format(video_key=fmt.IMAGE_KEY_PREFIX + camera, chunk_index=0, file_index=0) for camera in cameras}
+        self.paths = {
+            camera: root / fmt.VIDEO_PATH.format(video_key=fmt.IMAGE_KEY_PREFIX + camera, chunk_index=0, file_index=0) for camera in cameras
+        }
         self.films = {camera: EpisodeFilm(camera) for camera in cameras}
         self.writers = {}
         for camera, path in self.paths.items():
             path.parent.mkdir(parents=True, exist_ok=True)
-            writer = imageio_ffmpeg.write_frames(str(path), (VIDEO_WIDTH, VIDEO_HEIGHT), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-                                                 macro_block_size=8, output_params=["-g", "1"])
+            writer = imageio_ffmpeg.write_frames(
+                str(path),
+                (VIDEO_WIDTH, VIDEO_HEIGHT),
+                fps=fps,
+                codec="libx264",
+                pix_fmt_out="yuv420p",
+                macro_block_size=8,
+                output_params=["-g", "1"],
+            )
             writer.send(None)
             self.writers[camera] = writer
         self.frames_written = 0
@@ -197,9 +197,13 @@ class _Videos:
             for frame in frames:
                 self.writers[camera].send(np.ascontiguousarray(frame))
             key = fmt.IMAGE_KEY_PREFIX + camera
-            columns |= {f"videos/{key}/chunk_index": 0, f"videos/{key}/file_index": 0,
-                        f"videos/{key}/from_timestamp": start, f"videos/{key}/to_timestamp": start + episode.num_steps / self.fps,
-                        f"stats/{key}": _image_statistics(frames[:: max(1, len(frames) // 20)])}
+            columns |= {
+                f"videos/{key}/chunk_index": 0,
+                f"videos/{key}/file_index": 0,
+                f"videos/{key}/from_timestamp": start,
+                f"videos/{key}/to_timestamp": start + episode.num_steps / self.fps,
+                f"stats/{key}": image_statistics(frames[:: max(1, len(frames) // 20)]),
+            }
         self.frames_written += episode.num_steps
         return columns
 
@@ -210,12 +214,24 @@ class _Videos:
         for film in self.films.values():
             film.close()
         height, width = self.size
-        return {camera: {"video.height": height, "video.width": width, "video.codec": "h264", "video.pix_fmt": "yuv420p",
-                         "video.is_depth_map": False, "video.fps": self.fps, "video.channels": 3, "has_audio": False}
-                for camera in self.cameras}
+        return {
+            camera: {
+                "video.height": height,
+                "video.width": width,
+                "video.codec": "h264",
+                "video.pix_fmt": "yuv420p",
+                "video.is_depth_map": False,
+                "video.fps": self.fps,
+                "video.channels": 3,
+                "has_audio": False,
+            }
+            for camera in self.cameras
+        }
 
 
-def export_lerobot(dataset: Path, out: Path, *, dtype: str = "float32", cameras: Sequence[str] = (), progress: bool = True) -> ExportSummary:
+def export_lerobot(
+    dataset: Path, out: Path, *, dtype: str = "float32", cameras: Sequence[str] = (), progress: bool = True
+) -> ExportSummary:
     """Write the lilac dataset at `dataset` as a new LeRobotDataset v3.0 folder `out` (see the module docstring)."""
     from tqdm import tqdm
 
@@ -235,7 +251,9 @@ def export_lerobot(dataset: Path, out: Path, *, dtype: str = "float32", cameras:
             raise UserInputError(f"unknown camera {unknown[0]!r}; choose from {', '.join(CAMERAS)}")
         unseeded = next((i for i, e in enumerate(episodes) if e.seed is None), None)
         if unseeded is not None:
-            raise UserInputError(f"episode {unseeded} of {dataset} has no scene seed (it was not simulated), so --video cannot render it; export without --video")
+            raise UserInputError(
+                f"episode {unseeded} of {dataset} has no scene seed (it was not simulated), so --video cannot render it; export without --video"
+            )
     float_type = pa.float32() if dtype == "float32" else pa.float64()
     object_names = tuple(manifest["object_names"])
 
@@ -249,7 +267,9 @@ def export_lerobot(dataset: Path, out: Path, *, dtype: str = "float32", cameras:
         total, events = 0, 0
         try:
             for index, episode in enumerate(tqdm(episodes, desc="exporting episodes", unit="episode", disable=not progress)):
-                arrays = {key: value.astype(np.float32 if dtype == "float32" else np.float64) for key, value in _frame_arrays(episode).items()}
+                arrays = {
+                    key: value.astype(np.float32 if dtype == "float32" else np.float64) for key, value in _frame_arrays(episode).items()
+                }
                 for key, value in arrays.items():
                     frame_columns[key].append(value)
                 task = _task(episode)
@@ -259,23 +279,39 @@ def export_lerobot(dataset: Path, out: Path, *, dtype: str = "float32", cameras:
                 persistent_rows.extend([persistent] * steps)
                 event_rows.extend([first_events] + [[] for _ in range(steps - 1)])
                 events += len(first_events)
-                columns = {"timestamp": (np.arange(steps) / fps).astype(np.float32), "frame_index": np.arange(steps),
-                           "episode_index": np.full(steps, index), "index": np.arange(total, total + steps), "task_index": np.full(steps, task_index)}
+                columns = {
+                    "timestamp": (np.arange(steps) / fps).astype(np.float32),
+                    "frame_index": np.arange(steps),
+                    "episode_index": np.full(steps, index),
+                    "index": np.arange(total, total + steps),
+                    "task_index": np.full(steps, task_index),
+                }
                 for name, values in columns.items():
                     bookkeeping[name].append(values)
-                stats = {key: _statistics(value) for key, value in arrays.items()} | _bookkeeping_statistics(columns)
+                stats = {key: statistics(value) for key, value in arrays.items()} | bookkeeping_statistics(columns)
                 row: dict[str, Any] = {
-                    "episode_index": index, "tasks": [task], "length": steps,
-                    "data/chunk_index": 0, "data/file_index": 0, "dataset_from_index": total, "dataset_to_index": total + steps,
-                    "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0,
-                    "lilac/intent": episode.intent, "lilac/utterance_intents": [u.intent for u in episode.utterances],
-                    "lilac/source": episode.source, "lilac/seed": episode.seed, "lilac/metadata": json.dumps(episode.metadata, sort_keys=True),
+                    "episode_index": index,
+                    "tasks": [task],
+                    "length": steps,
+                    "data/chunk_index": 0,
+                    "data/file_index": 0,
+                    "dataset_from_index": total,
+                    "dataset_to_index": total + steps,
+                    "meta/episodes/chunk_index": 0,
+                    "meta/episodes/file_index": 0,
+                    "lilac/intent": episode.intent,
+                    "lilac/utterance_intents": [u.intent for u in episode.utterances],
+                    "lilac/source": episode.source,
+                    "lilac/seed": episode.seed,
+                    "lilac/metadata": json.dumps(episode.metadata, sort_keys=True),
                 }
                 if videos is not None:
                     video_columns = videos.add(episode, f"episode {index} of {dataset}")
                     stats |= {k.removeprefix("stats/"): v for k, v in video_columns.items() if k.startswith("stats/")}
                     row |= {k: v for k, v in video_columns.items() if not k.startswith("stats/")}
-                row |= {f"stats/{feature}/{name}": value for feature, feature_stats in stats.items() for name, value in feature_stats.items()}
+                row |= {
+                    f"stats/{feature}/{name}": value for feature, feature_stats in stats.items() for name, value in feature_stats.items()
+                }
                 episode_rows.append(row)
                 total += steps
         finally:
@@ -283,61 +319,56 @@ def export_lerobot(dataset: Path, out: Path, *, dtype: str = "float32", cameras:
 
         data = {key: np.concatenate(parts) for key, parts in frame_columns.items()}
         frame_bookkeeping = {name: np.concatenate(parts) for name, parts in bookkeeping.items()}
-        table = pa.table({
-            fmt.STATE_KEY: _fixed(data[fmt.STATE_KEY], float_type),
-            fmt.ENVIRONMENT_KEY: _fixed(data[fmt.ENVIRONMENT_KEY], float_type),
-            fmt.ACTION_KEY: _fixed(data[fmt.ACTION_KEY], float_type),
-            fmt.INTERVENTION_KEY: pa.array(np.zeros(total, dtype=bool)),
-            fmt.LANGUAGE_PERSISTENT: _language_array(persistent_rows, fmt.persistent_row_type()),
-            fmt.LANGUAGE_EVENTS: _language_array(event_rows, fmt.event_row_type()),
-            **{name: pa.array(values, type=pa.float32() if name == "timestamp" else pa.int64()) for name, values in frame_bookkeeping.items()},
-        })
+        table = pa.table(
+            {
+                fmt.STATE_KEY: _fixed(data[fmt.STATE_KEY], float_type),
+                fmt.ENVIRONMENT_KEY: _fixed(data[fmt.ENVIRONMENT_KEY], float_type),
+                fmt.ACTION_KEY: _fixed(data[fmt.ACTION_KEY], float_type),
+                fmt.INTERVENTION_KEY: pa.array(np.zeros(total, dtype=bool)),
+                fmt.LANGUAGE_PERSISTENT: _language_array(persistent_rows, fmt.persistent_row_type()),
+                fmt.LANGUAGE_EVENTS: _language_array(event_rows, fmt.event_row_type()),
+                **{
+                    name: pa.array(values, type=pa.float32() if name == "timestamp" else pa.int64())
+                    for name, values in frame_bookkeeping.items()
+                },
+            }
+        )
         data_path = root / fmt.DATA_PATH.format(chunk_index=0, file_index=0)
         data_path.parent.mkdir(parents=True)
         pq.write_table(table, data_path, compression="snappy")
         episodes_path = root / fmt.EPISODES_PATH.format(chunk_index=0, file_index=0)
         episodes_path.parent.mkdir(parents=True)
         episode_table = pa.Table.from_pylist(episode_rows)
-        episode_table = episode_table.set_column(episode_table.schema.get_field_index("lilac/seed"), "lilac/seed",
-                                                 pa.array([r["lilac/seed"] for r in episode_rows], type=pa.int64()))
+        episode_table = episode_table.set_column(
+            episode_table.schema.get_field_index("lilac/seed"),
+            "lilac/seed",
+            pa.array([r["lilac/seed"] for r in episode_rows], type=pa.int64()),
+        )
         pq.write_table(episode_table, episodes_path, compression="snappy")
         pq.write_table(_tasks_table(list(tasks)), root / fmt.TASKS_PATH)
 
-        all_stats = {key: _statistics(value) for key, value in data.items()} | _bookkeeping_statistics(frame_bookkeeping)
+        all_stats = {key: statistics(value) for key, value in data.items()} | bookkeeping_statistics(frame_bookkeeping)
         for camera in cameras:
             key = fmt.IMAGE_KEY_PREFIX + camera
-            all_stats[key] = _merge_image_statistics([row_stats(row, key) for row in episode_rows])
+            all_stats[key] = merge_image_statistics([row_stats(row, key) for row in episode_rows])
         write_json_atomic(root / fmt.STATS_PATH, all_stats)
         info = {
-            "codebase_version": fmt.CODEBASE_VERSION, "robot_type": fmt.ROBOT_TYPE, "fps": fps,
-            "total_episodes": len(episodes), "total_frames": total, "total_tasks": len(tasks),
-            "chunks_size": fmt.CHUNKS_SIZE, "data_files_size_in_mb": fmt.DATA_FILES_SIZE_IN_MB, "video_files_size_in_mb": fmt.VIDEO_FILES_SIZE_IN_MB,
-            "data_path": fmt.DATA_PATH, "video_path": fmt.VIDEO_PATH if cameras else None,
-            "features": _features(dtype, object_names, cameras, video_info), "splits": {"train": f"0:{len(episodes)}"},
+            "codebase_version": fmt.CODEBASE_VERSION,
+            "robot_type": fmt.ROBOT_TYPE,
+            "fps": fps,
+            "total_episodes": len(episodes),
+            "total_frames": total,
+            "total_tasks": len(tasks),
+            "chunks_size": fmt.CHUNKS_SIZE,
+            "data_files_size_in_mb": fmt.DATA_FILES_SIZE_IN_MB,
+            "video_files_size_in_mb": fmt.VIDEO_FILES_SIZE_IN_MB,
+            "data_path": fmt.DATA_PATH,
+            "video_path": fmt.VIDEO_PATH if cameras else None,
+            "features": _features(dtype, object_names, cameras, video_info),
+            "splits": {"train": f"0:{len(episodes)}"},
         }
         write_json_atomic(root / fmt.INFO_PATH, info)
-        write_json_atomic(root / fmt.LILAC_MANIFEST_PATH, {**manifest, "object_names": list(object_names), "exported_by": f"lilac-robot {__version__}"})
+        write_json_atomic(
+            root / fmt.LILAC_MANIFEST_PATH, {**manifest, "object_names": list(object_names), "exported_by": f"lilac-robot {__version__}"}
+        )
     return ExportSummary(len(episodes), total, len(tasks), events, tuple(cameras))
-
-
-def row_stats(row: dict[str, Any], feature: str) -> dict[str, list]:
-    """One feature's statistics from an episode row's flattened stats/<feature>/<stat> columns."""
-    prefix = f"stats/{feature}/"
-    return {key.removeprefix(prefix): value for key, value in row.items() if key.startswith(prefix)}
-
-
-def _merge_image_statistics(parts: Sequence[dict[str, list]]) -> dict[str, list]:
-    """Dataset image statistics from per-episode ones: count-weighted mean and pooled std, min of mins, max of maxes;
-    quantiles as count-weighted means of the episodes' quantiles (an approximation, as LeRobot's own aggregation)."""
-    counts = np.array([p["count"][0] for p in parts], dtype=np.float64)
-    weights = counts / counts.sum()
-    means = np.array([p["mean"] for p in parts])
-    variances = np.array([p["std"] for p in parts]) ** 2
-    mean = np.tensordot(weights, means, axes=1)
-    variance = np.tensordot(weights, variances + (means - mean) ** 2, axes=1)
-    merged = {"min": np.min([p["min"] for p in parts], axis=0).tolist(), "max": np.max([p["max"] for p in parts], axis=0).tolist(),
-              "mean": mean.tolist(), "std": np.sqrt(variance).tolist(), "count": [int(counts.sum())]}
-    for key in parts[0]:
-        if key.startswith("q"):
-            merged[key] = np.tensordot(weights, np.array([p[key] for p in parts]), axes=1).tolist()
-    return merged

@@ -95,16 +95,26 @@ def _json_type() -> pa.DataType:
 
 def persistent_row_type() -> pa.StructType:
     """One `language_persistent` row."""
-    return pa.struct([
-        pa.field("role", pa.string(), nullable=False), pa.field("content", pa.string()), pa.field("style", pa.string()),
-        pa.field("timestamp", pa.float32(), nullable=False), pa.field("camera", pa.string()),
-        pa.field("tool_calls", pa.list_(_json_type())),
-    ])
+    return pa.struct(
+        [
+            pa.field("role", pa.string(), nullable=False),
+            pa.field("content", pa.string()),
+            pa.field("style", pa.string()),
+            pa.field("timestamp", pa.float32(), nullable=False),
+            pa.field("camera", pa.string()),
+            pa.field("tool_calls", pa.list_(_json_type())),
+        ]
+    )
 
 
 def event_row_type() -> pa.StructType:
     """One `language_events` row (no timestamp: the frame it sits on is the moment)."""
-    return pa.struct([
-        pa.field("role", pa.string(), nullable=False), pa.field("content", pa.string()), pa.field("style", pa.string()),
-        pa.field("camera", pa.string()), pa.field("tool_calls", pa.list_(_json_type())),
-    ])
+    return pa.struct(
+        [
+            pa.field("role", pa.string(), nullable=False),
+            pa.field("content", pa.string()),
+            pa.field("style", pa.string()),
+            pa.field("camera", pa.string()),
+            pa.field("tool_calls", pa.list_(_json_type())),
+        ]
+    )

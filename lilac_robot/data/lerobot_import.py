@@ -160,7 +160,9 @@ def _read_raw(root: Path, info: Mapping[str, Any]) -> list[_RawEpisode]:
     meta_rows = {row["episode_index"]: row for row in episodes_meta.to_pylist()}
     numeric = [key for key in (fmt.STATE_KEY, fmt.ENVIRONMENT_KEY, fmt.ACTION_KEY) if key in data.column_names]
     matrices = {key: _matrix(data.column(key), f"{root} {key}") for key in numeric}
-    intervention = np.asarray(data.column(fmt.INTERVENTION_KEY).to_pylist(), dtype=bool) if fmt.INTERVENTION_KEY in data.column_names else None
+    intervention = (
+        np.asarray(data.column(fmt.INTERVENTION_KEY).to_pylist(), dtype=bool) if fmt.INTERVENTION_KEY in data.column_names else None
+    )
     persistent = data.column(fmt.LANGUAGE_PERSISTENT).to_pylist() if fmt.LANGUAGE_PERSISTENT in data.column_names else None
     events = data.column(fmt.LANGUAGE_EVENTS).to_pylist() if fmt.LANGUAGE_EVENTS in data.column_names else None
     task_of_frame = np.asarray(data.column("task_index").to_pylist())
@@ -178,19 +180,38 @@ def _read_raw(root: Path, info: Mapping[str, Any]) -> list[_RawEpisode]:
         columns = {key: value[rows] for key, value in matrices.items()}
         if intervention is not None:
             columns[fmt.INTERVENTION_KEY] = intervention[rows]
-        said = [(int(t), str(row["content"])) for t, frame in enumerate(rows) for row in ((events[frame] or []) if events else [])
-                if row.get("style") == fmt.INTERJECTION_STYLE and row.get("content")]
+        said = [
+            (int(t), str(row["content"]))
+            for t, frame in enumerate(rows)
+            for row in ((events[frame] or []) if events else [])
+            if row.get("style") == fmt.INTERJECTION_STYLE and row.get("content")
+        ]
         meta = meta_rows.get(episode, {})
-        raw.append(_RawEpisode(int(episode), str(tasks[task_index]), columns, (persistent[rows[0]] or []) if persistent else [], said,
-                               {k: v for k, v in meta.items() if k.startswith("lilac/")}))
+        raw.append(
+            _RawEpisode(
+                int(episode),
+                str(tasks[task_index]),
+                columns,
+                (persistent[rows[0]] or []) if persistent else [],
+                said,
+                {k: v for k, v in meta.items() if k.startswith("lilac/")},
+            )
+        )
     return raw
 
 
 def _intent(raw: _RawEpisode, options: ImportOptions, root: Path) -> str:
-    intent = raw.lilac.get("lilac/intent") or options.intent or (options.intent_map or {}).get(raw.task) or (raw.task if raw.task in INTENT_IDS else None)
+    intent = (
+        raw.lilac.get("lilac/intent")
+        or options.intent
+        or (options.intent_map or {}).get(raw.task)
+        or (raw.task if raw.task in INTENT_IDS else None)
+    )
     if intent is None:
-        raise UserInputError(f"episode {raw.index} of {root} has the task {raw.task!r}, which names no lilac intent; "
-                             f"pass --intent ID or --intent-map FILE.json mapping task strings to intent ids")
+        raise UserInputError(
+            f"episode {raw.index} of {root} has the task {raw.task!r}, which names no lilac intent; "
+            f"pass --intent ID or --intent-map FILE.json mapping task strings to intent ids"
+        )
     if intent not in INTENT_IDS:
         raise UserInputError(f"episode {raw.index} of {root} maps to unknown intent {intent!r}; valid ids are: {', '.join(INTENT_IDS)}")
     return str(intent)
@@ -201,7 +222,9 @@ def _utterances(raw: _RawEpisode, intent: str) -> list[Utterance]:
     if "lilac/utterance_intents" in raw.lilac:
         intents = list(raw.lilac["lilac/utterance_intents"] or [])
         if len(intents) != len(texts):
-            raise UserInputError(f"episode {raw.index} lists {len(intents)} utterance intents for {len(texts)} task_aug rows; the export is damaged")
+            raise UserInputError(
+                f"episode {raw.index} lists {len(intents)} utterance intents for {len(texts)} task_aug rows; the export is damaged"
+            )
         return [make_utterance(text, utterance_intent) for text, utterance_intent in zip(texts, intents, strict=True)]
     return [make_utterance(text, intent) for text in (texts or [raw.task])]
 
@@ -230,7 +253,9 @@ def _convert(raws: Sequence[_RawEpisode], info: Mapping[str, Any], options: Impo
     action_names = _names(info, fmt.ACTION_KEY)
     joint_index = list(range(*options.joint_columns)) if options.joint_columns else _columns(state_names, fmt.JOINT_NAMES)
     if joint_index is None:
-        raise UserInputError(f"{root}'s {fmt.STATE_KEY} has no columns named joint_1..joint_7; pass --joint-columns START:STOP for the 7 joint positions (rad)")
+        raise UserInputError(
+            f"{root}'s {fmt.STATE_KEY} has no columns named joint_1..joint_7; pass --joint-columns START:STOP for the 7 joint positions (rad)"
+        )
     tcp_index = _columns(state_names, fmt.TCP_NAMES)
     width_index = _columns(state_names, (fmt.GRIPPER_WIDTH_NAME,))
     command_index = _columns(action_names, (fmt.GRIPPER_COMMAND_NAME,))
@@ -242,7 +267,9 @@ def _convert(raws: Sequence[_RawEpisode], info: Mapping[str, Any], options: Impo
         intent = _intent(raw, options, root)
         state = raw.columns[fmt.STATE_KEY]
         if state.shape[1] < max(joint_index) + 1:
-            raise UserInputError(f"episode {raw.index} of {root} has {state.shape[1]} state columns; the joint columns need {max(joint_index) + 1}")
+            raise UserInputError(
+                f"episode {raw.index} of {root} has {state.shape[1]} state columns; the joint columns need {max(joint_index) + 1}"
+            )
         q = state[:, joint_index]
         if tcp_index is not None:
             position, quat = state[:, tcp_index[:3]], state[:, tcp_index[3:]]
@@ -254,19 +281,33 @@ def _convert(raws: Sequence[_RawEpisode], info: Mapping[str, Any], options: Impo
         width = state[:, width_index[0]] if width_index is not None else np.where(gripper_closed(command), CLOSED_WIDTH_M, OPEN_WIDTH_M)
         prepared.append(_Arm(raw, intent, q, position, quat, command, width, action))
     # Objects are estimated per task from every episode of it, as import-lila does (medians over the import).
-    estimates = {i: estimate_objects(arm.intent, arm.position, arm.quat, gripper_closed(arm.command))
-                 for i, arm in enumerate(prepared) if environment_index is None and arm.intent in TASK_IDS}
+    estimates = {
+        i: estimate_objects(arm.intent, arm.position, arm.quat, gripper_closed(arm.command))
+        for i, arm in enumerate(prepared)
+        if environment_index is None and arm.intent in TASK_IDS
+    }
     references = reference_positions([prepared[i].intent for i in estimates], list(estimates.values())) if estimates else {}
     episodes = []
     for i, arm in enumerate(prepared):
         raw, intent, q, position = arm.raw, arm.intent, arm.q, arm.position
-        metadata: dict[str, Any] = json.loads(raw.lilac["lilac/metadata"]) if raw.lilac.get("lilac/metadata") else {
-            "kind": "task" if intent in TASK_IDS else intent_kind(intent), "lerobot_episode_index": raw.index, "lerobot_task": raw.task}
+        metadata: dict[str, Any] = (
+            json.loads(raw.lilac["lilac/metadata"])
+            if raw.lilac.get("lilac/metadata")
+            else {
+                "kind": "task" if intent in TASK_IDS else intent_kind(intent),
+                "lerobot_episode_index": raw.index,
+                "lerobot_task": raw.task,
+            }
+        )
         if environment_index is not None:
             objects = raw.columns[fmt.ENVIRONMENT_KEY][:, environment_index].reshape(len(q), len(TRACKED_OBJECTS), 3)
         else:
             estimate = reject_outliers(intent, estimates[i], references) if i in estimates else None
-            fallback = fallback_positions(intent, references, TRACKED_OBJECTS) if references else {n: (np.zeros(3), "unknown") for n in TRACKED_OBJECTS}
+            fallback = (
+                fallback_positions(intent, references, TRACKED_OBJECTS)
+                if references
+                else {n: (np.zeros(3), "unknown") for n in TRACKED_OBJECTS}
+            )
             if estimate is not None:
                 objects, methods = object_trajectories(intent, estimate, position, fallback, TRACKED_OBJECTS)
             else:
@@ -285,12 +326,25 @@ def _convert(raws: Sequence[_RawEpisode], info: Mapping[str, Any], options: Impo
             metadata["intervention_steps"] = _flag_ranges(flags)
         seed = raw.lilac.get("lilac/seed")
         episode = Episode(
-            intent=intent, source=raw.lilac.get("lilac/source") or "lerobot-import", control_rate_hz=fps, object_names=TRACKED_OBJECTS,
-            utterances=utterances, joint_positions=q, ee_position=position, ee_quat=arm.quat, gripper_width=arm.width, gripper_command=arm.command,
+            intent=intent,
+            source=raw.lilac.get("lilac/source") or "lerobot-import",
+            control_rate_hz=fps,
+            object_names=TRACKED_OBJECTS,
+            utterances=utterances,
+            joint_positions=q,
+            ee_position=position,
+            ee_quat=arm.quat,
+            gripper_width=arm.width,
+            gripper_command=arm.command,
             object_positions=objects,
-            actions_ee_delta=arm.action[:, ee_index] if ee_index is not None and arm.action is not None else ee_delta_actions(position, arm.quat),
-            actions_joint_delta=arm.action[:, joint_delta_index] if joint_delta_index is not None and arm.action is not None else joint_delta_actions(q),
-            seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed), metadata=metadata,
+            actions_ee_delta=arm.action[:, ee_index]
+            if ee_index is not None and arm.action is not None
+            else ee_delta_actions(position, arm.quat),
+            actions_joint_delta=arm.action[:, joint_delta_index]
+            if joint_delta_index is not None and arm.action is not None
+            else joint_delta_actions(q),
+            seed=None if seed is None or (isinstance(seed, float) and math.isnan(seed)) else int(seed),
+            metadata=metadata,
         )
         episode.validate(where=f"episode {raw.index} of {root}")
         episodes.append(episode)
@@ -303,6 +357,8 @@ def read_lerobot(root: Path, options: ImportOptions = ImportOptions()) -> tuple[
     info = read_info(root)
     raws = _read_raw(root, info)
     if len(raws) != int(info.get("total_episodes", len(raws))):
-        raise UserInputError(f"{root} declares {info.get('total_episodes')} episodes but its data holds {len(raws)}; the dataset is incomplete")
+        raise UserInputError(
+            f"{root} declares {info.get('total_episodes')} episodes but its data holds {len(raws)}; the dataset is incomplete"
+        )
     manifest = _read_json(root / fmt.LILAC_MANIFEST_PATH, "") if (root / fmt.LILAC_MANIFEST_PATH).is_file() else {}
     return _convert(raws, info, options, root), manifest

@@ -88,8 +88,10 @@ def _parse_demo(raw: object, where: str) -> tuple[np.ndarray, np.ndarray, tuple[
             continue
         state = _state(item)
         if state is None:
-            raise UserInputError(f"{where} step {len(states)} is {_describe(item)}, not {STATE_DIM} finite real numbers of magnitude below "
-                                 f"{MAX_STATE_MAGNITUDE:g}; the file is not a LILA demonstration pickle")
+            raise UserInputError(
+                f"{where} step {len(states)} is {_describe(item)}, not {STATE_DIM} finite real numbers of magnitude below "
+                f"{MAX_STATE_MAGNITUDE:g}; the file is not a LILA demonstration pickle"
+            )
         states.append(state)
     if len(states) < 2:
         raise UserInputError(f"{where} has {len(states)} states; a demonstration needs at least 2")
@@ -105,8 +107,13 @@ def _state(item: object) -> np.ndarray | None:
     if isinstance(item, np.ndarray):
         if item.shape != (STATE_DIM,) or item.dtype.kind not in "fiu":
             return None
-    elif not (isinstance(item, list | tuple) and len(item) == STATE_DIM
-              and all(isinstance(x, Real) and not isinstance(x, bool) and -MAX_STATE_MAGNITUDE < cast(float, x) < MAX_STATE_MAGNITUDE for x in item)):
+    elif not (
+        isinstance(item, list | tuple)
+        and len(item) == STATE_DIM
+        and all(
+            isinstance(x, Real) and not isinstance(x, bool) and -MAX_STATE_MAGNITUDE < cast(float, x) < MAX_STATE_MAGNITUDE for x in item
+        )
+    ):
         return None
     state = np.asarray(item, dtype=float)
     return state if np.all(np.isfinite(state)) and np.all(np.abs(state) < MAX_STATE_MAGNITUDE) else None
@@ -127,13 +134,17 @@ def _read_sentences(path: Path, count: int) -> list[tuple[str, ...]]:
             raise ValueError(path)
         lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
         records = [json.loads(line) for line in lines]
-        if not all(isinstance(r, dict) and isinstance(r["language"], list) and all(isinstance(t, str) for t in r["language"]) for r in records):
+        if not all(
+            isinstance(r, dict) and isinstance(r["language"], list) and all(isinstance(t, str) for t in r["language"]) for r in records
+        ):
             raise TypeError(path)
         by_id = {int(r["id"]): tuple(r["language"]) for r in records}
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError, OverflowError, RecursionError):
-        raise UserInputError(f"{path} is not a LILA language file (one {{\"id\": i, \"language\": [...]}} object per line)") from None
+        raise UserInputError(f'{path} is not a LILA language file (one {{"id": i, "language": [...]}} object per line)') from None
     if sorted(by_id) != list(range(count)):
-        raise UserInputError(f"{path} has sentences for {len(by_id)} demonstration ids, but its pickle holds {count} demonstrations (ids 0..{count - 1})")
+        raise UserInputError(
+            f"{path} has sentences for {len(by_id)} demonstration ids, but its pickle holds {count} demonstrations (ids 0..{count - 1})"
+        )
     return [by_id[i] for i in range(count)]
 
 
@@ -159,10 +170,14 @@ def read_lila(lila_dir: Path, tasks: Sequence[str] = TASK_IDS, splits: Sequence[
     """Every raw demonstration of `tasks` in `splits` (default both), in `SPLIT_FOLDERS` order."""
     lila_dir = Path(lila_dir)
     if not lila_dir.is_dir():
-        raise UserInputError(f"{lila_dir} is not a folder; give the folder of the LILA release (holding {', '.join(SPLIT_FOLDERS.values())})")
+        raise UserInputError(
+            f"{lila_dir} is not a folder; give the folder of the LILA release (holding {', '.join(SPLIT_FOLDERS.values())})"
+        )
     missing = [name for name in SPLIT_FOLDERS.values() if not (lila_dir / name).is_dir()]
     if missing:
-        raise UserInputError(f"{lila_dir} has no {missing[0]}/ folder; give the folder of the LILA release (holding {', '.join(SPLIT_FOLDERS.values())})")
+        raise UserInputError(
+            f"{lila_dir} has no {missing[0]}/ folder; give the folder of the LILA release (holding {', '.join(SPLIT_FOLDERS.values())})"
+        )
     unknown = [t for t in tasks if t not in TASK_IDS]
     if unknown:
         raise UserInputError(f"unknown task id {unknown[0]!r}; choose any of: {', '.join(TASK_IDS)}")

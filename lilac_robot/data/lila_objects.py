@@ -160,7 +160,10 @@ def object_trajectories(
 
 
 def estimated_object_positions(
-    tasks: Sequence[str], ee_positions: Sequence[np.ndarray], ee_quats: Sequence[np.ndarray], gripper_closed: Sequence[np.ndarray],
+    tasks: Sequence[str],
+    ee_positions: Sequence[np.ndarray],
+    ee_quats: Sequence[np.ndarray],
+    gripper_closed: Sequence[np.ndarray],
     object_names: tuple[str, ...],
 ) -> list[tuple[np.ndarray, dict[str, str], ObjectEstimate, ObjectEstimate]]:
     """The whole estimation for a set of demonstrations (their tool paths, base frame, and gripper

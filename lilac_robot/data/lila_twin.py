@@ -42,7 +42,9 @@ from lilac_robot.world.tasks import TASK_SPECS
 
 BOWL_GRASP_BELOW_RIM_M: Final[float] = 0.012  # the expert's grasp on the bowl's wall, below its rim
 CUP_GRASP_BELOW_RIM_M: Final[float] = 0.02  # the expert's grasp on the cup, below its rim
-POUR_RIM_BELOW_TCP_M: Final[float] = 0.088  # the target's rim below the TCP at the pour point: where the expert's pours put it (measured, `estimate_errors`)
+POUR_RIM_BELOW_TCP_M: Final[float] = (
+    0.088  # the target's rim below the TCP at the pour point: where the expert's pours put it (measured, `estimate_errors`)
+)
 
 
 def _closest_step(ee_position: np.ndarray, point: np.ndarray) -> int:
@@ -70,7 +72,9 @@ def _carried_placement(task: str, grasp: np.ndarray, hand_yaw: float) -> tuple[d
         offset = np.array([0.0, 0.0, -(objects.CUP.height - CUP_GRASP_BELOW_RIM_M) - settled_cup_contents().cup_z])
     bottom = grasp + offset
     if carried == "bowl":
-        placements = {"pedestal": Placement(float(bottom[0]), float(bottom[1]), 0.0, max(0.0, float(bottom[2]) - objects.PEDESTAL_HEIGHT_M))}
+        placements = {
+            "pedestal": Placement(float(bottom[0]), float(bottom[1]), 0.0, max(0.0, float(bottom[2]) - objects.PEDESTAL_HEIGHT_M))
+        }
     else:
         placements = {carried: Placement(float(bottom[0]), float(bottom[1]), math.remainder(yaw, math.tau), max(0.0, float(bottom[2])))}
     return placements, offset
@@ -89,7 +93,9 @@ def _target_placement(task: str, point: np.ndarray, carried_offset: np.ndarray) 
     return {spec.target: Placement(float(carried_bottom[0]), float(carried_bottom[1]), 0.0, max(0.0, float(carried_bottom[2]) - depth))}
 
 
-def twin_placements(task: str, estimates: np.ndarray, object_names: Sequence[str], ee_position: np.ndarray, ee_quat: np.ndarray) -> dict[str, Placement]:
+def twin_placements(
+    task: str, estimates: np.ndarray, object_names: Sequence[str], ee_position: np.ndarray, ee_quat: np.ndarray
+) -> dict[str, Placement]:
     """The placements of `task`'s objects from the static estimates (N, 3) at step 0 (the carried
     object's grasp point, the target's release or pour point; `Episode.object_positions[0]` of a
     LILA import) and the tool's path (T, 3) m and (T, 4) (w, x, y, z)."""
@@ -116,7 +122,9 @@ def _wrapped_half_turn_deg(angles_rad: np.ndarray, centre_rad: float) -> np.ndar
 ESTIMATED: Final[tuple[str, ...]] = ("grasp", "release", "pour")
 
 
-def twin_distribution(episodes: Sequence[Episode]) -> dict[str, dict[str, tuple[tuple[float, float, float, float], tuple[float, float, float]]]]:
+def twin_distribution(
+    episodes: Sequence[Episode],
+) -> dict[str, dict[str, tuple[tuple[float, float, float, float], tuple[float, float, float]]]]:
     """`world.layout.LILA_TWIN` from imported demonstrations: per task and placed object, the median
     (x m, y m, z m, yaw deg) of the demonstrations' twin placements and their spread (x, y m, yaw
     deg), the median absolute deviation from it (yaws modulo half a turn). Both come from the
@@ -144,7 +152,12 @@ def twin_distribution(episodes: Sequence[Episode]) -> dict[str, dict[str, tuple[
             spread_xy = np.median(np.abs(xyz[:, :2] - centre[:2]), axis=0)
             spread_yaw = float(np.median(np.abs(_wrapped_half_turn_deg(yaws, yaw_centre))))
             table[task][name] = (
-                (round(float(centre[0]), 3), round(float(centre[1]), 3), round(float(centre[2]), 3), round(math.degrees(math.remainder(yaw_centre, math.tau)), 1)),
+                (
+                    round(float(centre[0]), 3),
+                    round(float(centre[1]), 3),
+                    round(float(centre[2]), 3),
+                    round(math.degrees(math.remainder(yaw_centre, math.tau)), 1),
+                ),
                 (round(float(spread_xy[0]), 3), round(float(spread_xy[1]), 3), round(spread_yaw, 1)),
             )
     return table
@@ -157,15 +170,23 @@ def estimate_errors(episodes: Sequence[Episode], condition: str = "nominal") -> 
     demonstrations with a seed."""
     demos = [e for e in episodes if e.seed is not None and e.metadata.get("kind", "task") == "task"]
     estimates = estimated_object_positions(
-        [e.intent for e in demos], [e.ee_position for e in demos], [e.ee_quat for e in demos], [e.gripper_command >= 0.5 for e in demos], demos[0].object_names if demos else ()
+        [e.intent for e in demos],
+        [e.ee_position for e in demos],
+        [e.ee_quat for e in demos],
+        [e.gripper_command >= 0.5 for e in demos],
+        demos[0].object_names if demos else (),
     )
     errors: dict[tuple[str, str], list[tuple[float, float]]] = {}
     for episode, (positions, *_) in zip(demos, estimates, strict=True):
         assert episode.seed is not None
         truth = sample_layout(int(episode.seed), condition).placements
-        for name, placement in twin_placements(episode.intent, positions[0], episode.object_names, episode.ee_position, episode.ee_quat).items():
+        for name, placement in twin_placements(
+            episode.intent, positions[0], episode.object_names, episode.ee_position, episode.ee_quat
+        ).items():
             true = truth[name]
-            errors.setdefault((episode.intent, name), []).append((math.hypot(placement.x - true.x, placement.y - true.y), abs(placement.z - true.z)))
+            errors.setdefault((episode.intent, name), []).append(
+                (math.hypot(placement.x - true.x, placement.y - true.y), abs(placement.z - true.z))
+            )
     report: dict[str, dict[str, dict[str, float | int]]] = {}
     for (task, name), values in sorted(errors.items()):
         horizontal, vertical = np.array(values).T

@@ -44,7 +44,9 @@ def episode_from_observations(
     joint_positions = np.stack([o.joint_positions for o in observations]).astype(float)
     ee_position = np.stack([o.ee_position_base for o in observations]).astype(float)
     ee_quat = canonical_quaternions(np.stack([o.ee_quat_base for o in observations]))
-    object_positions = np.stack([np.stack([np.asarray(o.object_positions_base[n], dtype=float) for n in object_names]) for o in observations])
+    object_positions = np.stack(
+        [np.stack([np.asarray(o.object_positions_base[n], dtype=float) for n in object_names]) for o in observations]
+    )
     rows = slice(None) if keep_last else slice(0, len(observations) - 1)
     return Episode(
         intent=intent,

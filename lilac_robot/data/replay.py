@@ -77,7 +77,9 @@ def episode_layout(episode: Episode, condition: str) -> Layout:
     if episode.source == "lila-import":
         return demonstration_layout(episode)
     if episode.seed is None:
-        raise UserInputError(f"an episode of {episode.intent} has no seed and is no LILA import, so its scene is unknown; it cannot be replayed")
+        raise UserInputError(
+            f"an episode of {episode.intent} has no seed and is no LILA import, so its scene is unknown; it cannot be replayed"
+        )
     return sample_layout(int(episode.seed), condition, episode.intent)
 
 
@@ -132,11 +134,20 @@ def replay_episode(episode: Episode, condition: str = "nominal", file: str = "")
     counters = guarded.counters
     markers = episode.metadata.get("gripper_markers")
     return ReplayResult(
-        file=file, task=episode.intent, success=status.success, failure_cause=None if status.success else (status.failure_cause or "not-done"),
-        gripper_closed=bool(np.any(gripper_closed(commands))), grasped=grasped, grasp_distance_m=grasp_distance,
-        joint_range_excess_rad=excess, slowdown=periods / max(steps, 1), first_contact=contact,
-        joint_limit_clipped=counters.joint_limit_clipped, workspace_clipped=counters.workspace_clipped,
-        speed_clipped=counters.speed_clipped, gripper_markers=None if markers is None else str(markers),
+        file=file,
+        task=episode.intent,
+        success=status.success,
+        failure_cause=None if status.success else (status.failure_cause or "not-done"),
+        gripper_closed=bool(np.any(gripper_closed(commands))),
+        grasped=grasped,
+        grasp_distance_m=grasp_distance,
+        joint_range_excess_rad=excess,
+        slowdown=periods / max(steps, 1),
+        first_contact=contact,
+        joint_limit_clipped=counters.joint_limit_clipped,
+        workspace_clipped=counters.workspace_clipped,
+        speed_clipped=counters.speed_clipped,
+        gripper_markers=None if markers is None else str(markers),
     )
 
 
@@ -205,5 +216,8 @@ def summarize(results: Sequence[ReplayResult]) -> dict[str, Any]:
                 for quality in ("consistent", "suspect", "none")
                 if (group := [r for r in markers if r.gripper_markers == quality])
             }
-    return {"episodes": len(results), "success_rate": round(sum(r.success for r in results) / len(results), 4) if results else 0.0, "tasks": tasks}
-
+    return {
+        "episodes": len(results),
+        "success_rate": round(sum(r.success for r in results) / len(results), 4) if results else 0.0,
+        "tasks": tasks,
+    }

@@ -98,13 +98,25 @@ def load_restricted_pickle(path: Path) -> Any:
     try:
         size = path.stat().st_size
         if size > MAX_PICKLE_BYTES:
-            raise UserInputError(f"{path} is {size / 2**20:.0f} MB, more than the {MAX_PICKLE_BYTES // 2**20} MB a LILA pickle may be; it is not part of the LILA release")
+            raise UserInputError(
+                f"{path} is {size / 2**20:.0f} MB, more than the {MAX_PICKLE_BYTES // 2**20} MB a LILA pickle may be; it is not part of the LILA release"
+            )
         payload = path.read_bytes()
         return RestrictedUnpickler(io.BytesIO(payload), source=str(path)).load()
     except UserInputError:
         raise
     except FileNotFoundError:
         raise UserInputError(f"{path} does not exist; check the LILA folder") from None
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError, OverflowError, MemoryError,
-            RecursionError) as error:
+    except (
+        pickle.UnpicklingError,
+        EOFError,
+        ValueError,
+        TypeError,
+        AttributeError,
+        IndexError,
+        KeyError,
+        OverflowError,
+        MemoryError,
+        RecursionError,
+    ) as error:
         raise UserInputError(f"{path} is not a readable pickle ({type(error).__name__}: {error}); re-download the file") from None

@@ -65,8 +65,7 @@ def summarise_methods(records: Sequence[EpisodeRecord]) -> dict:
         of_method = [r for r in records if r.method == method]
         summary = summarise(of_method)
         summary["tasks"] = {
-            task: summarise([r for r in of_method if r.task == task])
-            for task in _ordered_unique([r.task for r in of_method])
+            task: summarise([r for r in of_method if r.task == task]) for task in _ordered_unique([r.task for r in of_method])
         }
         methods[method] = summary
     return methods

@@ -53,8 +53,12 @@ def demo_cache_dir() -> Path:
     return base / "lilac-robot" / "demo"
 
 
-def ensure_dataset(cache: Path, say: Callable[[str], None], demos_per_task: int = DEMO_DEMOS_PER_TASK,
-                   corrections_per_intent: int = DEMO_CORRECTIONS_PER_INTENT) -> Path:
+def ensure_dataset(
+    cache: Path,
+    say: Callable[[str], None],
+    demos_per_task: int = DEMO_DEMOS_PER_TASK,
+    corrections_per_intent: int = DEMO_CORRECTIONS_PER_INTENT,
+) -> Path:
     """The cached demo dataset: generated first if missing, completed if an earlier demo was interrupted."""
     from lilac_robot.data.dataset import is_complete, read_episodes, read_manifest
     from lilac_robot.data.generate import generate_dataset, resume_dataset
@@ -72,8 +76,10 @@ def ensure_dataset(cache: Path, say: Callable[[str], None], demos_per_task: int 
             raise UserInputError(f"the cached demo dataset is unusable ({error}); delete {data} and run lilac demo again") from None
         say(f"reusing the cached dataset {data} ({len(episodes)} episodes)")
         return data
-    say(f"generating a small dataset: {demos_per_task} expert demonstrations per task and "
-        f"{corrections_per_intent} of each correction -> {data}")
+    say(
+        f"generating a small dataset: {demos_per_task} expert demonstrations per task and "
+        f"{corrections_per_intent} of each correction -> {data}"
+    )
     plan = GenerationPlan(demos_per_task=demos_per_task, corrections_per_intent=corrections_per_intent)
     generate_dataset(plan, data, workers=workers)
     return data
@@ -97,8 +103,14 @@ def ensure_run(cache: Path, data: Path, say: Callable[[str], None], epochs: int 
     from lilac_robot.models.training import TrainConfig, train
 
     say(f"training LILAC on it ({epochs} epochs) -> {run}")
-    metrics = train(read_episodes(data), TrainConfig(model="lilac", epochs=epochs, threads=min(2, os.cpu_count() or 1)),
-                    run, dataset_name=str(data), replace=True, inputs=[data])
+    metrics = train(
+        read_episodes(data),
+        TrainConfig(model="lilac", epochs=epochs, threads=min(2, os.cpu_count() or 1)),
+        run,
+        dataset_name=str(data),
+        replace=True,
+        inputs=[data],
+    )
     say(f"trained in {metrics['train_seconds']:.0f} s: validation loss {metrics['initial_val_loss']:.4f} -> {metrics['best_val_loss']:.4f}")
     return run
 
@@ -125,7 +137,7 @@ def run_narrated_episode(runner, spec: EpisodeSpec, render: bool = True) -> Demo
 
     def on_step(info, user, world) -> None:
         time_s = info.observation.time_s
-        for event_time, text in user.events[state["events"]:]:
+        for event_time, text in user.events[state["events"] :]:
             narration.append(f"{event_time:5.1f} s  the user {text}")
         state["events"] = len(user.events)
         status = controller.status()
@@ -137,7 +149,9 @@ def run_narrated_episode(runner, spec: EpisodeSpec, render: bool = True) -> Demo
                 from lilac_robot.teleop.display import FollowCamera, OverlayRenderer
 
                 state["camera"] = FollowCamera()
-                state["renderer"] = OverlayRenderer(world.model, world.data, width=FRAME_SIZE[0], height=FRAME_SIZE[1], camera=state["camera"].camera)
+                state["renderer"] = OverlayRenderer(
+                    world.model, world.data, width=FRAME_SIZE[0], height=FRAME_SIZE[1], camera=state["camera"].camera
+                )
             observation = info.next_observation
             state["camera"].aim(framed_points(spec.task, observation))
             space = controller.control_space(observation)
@@ -149,8 +163,7 @@ def run_narrated_episode(runner, spec: EpisodeSpec, render: bool = True) -> Demo
         if state["renderer"] is not None:
             state["renderer"].close()
     outcome = "succeeded" if record.success else f"failed ({record.failure_cause})"
-    narration.append(f"{record.time_s:5.1f} s  the task {outcome}: {record.corrections} correction(s), "
-                     f"path {record.path_length_m:.2f} m")
+    narration.append(f"{record.time_s:5.1f} s  the task {outcome}: {record.corrections} correction(s), path {record.path_length_m:.2f} m")
     return DemoEpisode(record, frames, narration)
 
 
@@ -193,8 +206,10 @@ def choose_demo_episode(runner, say: Callable[[str], None], attempts=ATTEMPT_ORD
         spec = EpisodeSpec("lilac", DEMO_TASK, condition, "oracle", seed, seed)
         episode = run_narrated_episode(runner, spec, render=False)
         record = episode.record
-        say(f"attempt {index + 1}: {condition} scene, seed {seed}: "
-            f"{'success' if record.success else record.failure_cause}, {record.corrections} correction(s)")
+        say(
+            f"attempt {index + 1}: {condition} scene, seed {seed}: "
+            f"{'success' if record.success else record.failure_cause}, {record.corrections} correction(s)"
+        )
         if chosen is None or (record.corrections > 0 and chosen.record.corrections == 0):
             chosen = episode
         if record.corrections > 0 and record.success:
@@ -221,7 +236,10 @@ def write_demo_outputs(directory: Path, episode: DemoEpisode) -> list[str]:
         write_mp4(episode.frames, directory / "demo.mp4")
         names.append("demo.mp4")
     record = episode.record
-    plot_trajectories([record], directory / "trajectory.png",
-                      f"LILAC on {record.task} ({record.condition}, seed {record.seed}): dashed = correction in force")
+    plot_trajectories(
+        [record],
+        directory / "trajectory.png",
+        f"LILAC on {record.task} ({record.condition}, seed {record.seed}): dashed = correction in force",
+    )
     write_json_atomic(directory / "episode.json", record.to_json() | {"narration": episode.narration})
     return names + ["trajectory.png", "episode.json"]

@@ -82,7 +82,9 @@ def require_ray() -> Any:
     try:
         import ray
     except ImportError:
-        raise UserInputError("--executor ray needs Ray: install it with pip install -e '.[ray]' (or pip install 'lilac-robot[ray]')") from None
+        raise UserInputError(
+            "--executor ray needs Ray: install it with pip install -e '.[ray]' (or pip install 'lilac-robot[ray]')"
+        ) from None
     return ray
 
 
@@ -97,8 +99,10 @@ def require_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Non
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
     except OSError as error:
-        raise UserInputError(f"nothing answers at --address {address} ({error.strerror or error}); start the head with "
-                             f"ray start --head --port {port}, or check the address") from None
+        raise UserInputError(
+            f"nothing answers at --address {address} ({error.strerror or error}); start the head with "
+            f"ray start --head --port {port}, or check the address"
+        ) from None
 
 
 @contextlib.contextmanager
@@ -114,12 +118,19 @@ def ray_session(address: str | None, workers: int) -> Iterator[Any]:
         require_reachable(address)
     try:
         if address is None:
-            ray.init(address="local", num_cpus=workers if workers > 0 else (os.cpu_count() or 1), include_dashboard=False,
-                     logging_level=logging.WARNING, log_to_driver=False)
+            ray.init(
+                address="local",
+                num_cpus=workers if workers > 0 else (os.cpu_count() or 1),
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+                log_to_driver=False,
+            )
         else:
             ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
     except (ConnectionError, ValueError, RuntimeError) as error:
-        raise UserInputError(f"cannot connect to the Ray cluster at {address} ({error}); start it with ray start --head, or check --address") from None
+        raise UserInputError(
+            f"cannot connect to the Ray cluster at {address} ({error}); start it with ray start --head, or check --address"
+        ) from None
     try:
         yield ray
     finally:

@@ -56,8 +56,7 @@ def draw_path(axes, record: EpisodeRecord, colour: str, label: str) -> None:
     flags = record.correction_active if len(record.correction_active) == len(path) else np.zeros(len(path), bool)
     for start, stop, correcting in constant_runs(flags):
         segment = path[start : min(stop + 1, len(path))]  # overlap one point so the line is continuous
-        axes.plot(*segment.T, color=colour, linestyle="--" if correcting else "-", linewidth=1.6,
-                  label=label if start == 0 else None)
+        axes.plot(*segment.T, color=colour, linestyle="--" if correcting else "-", linewidth=1.6, label=label if start == 0 else None)
     axes.scatter(*path[0], color=colour, marker="o", s=18)
     axes.scatter(*path[-1], color=colour, marker="*" if record.success else "x", s=45)
 
@@ -106,8 +105,9 @@ def plot_method_bars(methods: dict[str, dict], out_path: Path, title: str = "") 
     jerk_sem = np.array([methods[n]["input_jerk_sem"] or 0.0 for n in names])
 
     figure, (success_axes, jerk_axes) = plt.subplots(1, 2, figsize=(4 + 1.3 * len(names), 3.8))
-    success_axes.bar(positions, 100 * rates, color=colours,
-                     yerr=100 * np.clip(np.vstack([rates - lower, upper - rates]), 0.0, None), capsize=4)
+    success_axes.bar(
+        positions, 100 * rates, color=colours, yerr=100 * np.clip(np.vstack([rates - lower, upper - rates]), 0.0, None), capsize=4
+    )
     success_axes.set_ylim(0, 105)
     success_axes.set_ylabel("success rate (%)")
     success_axes.set_title("Success (95% Wilson CI)")

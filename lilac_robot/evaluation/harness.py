@@ -70,8 +70,13 @@ class EvaluationConfig:
     def settings(self) -> dict:
         """The JSON-able description of this evaluation stored in results.json."""
         return {
-            "methods": list(self.methods), "tasks": list(self.tasks), "conditions": list(self.conditions),
-            "users": self.users, "episodes_per_cell": self.episodes, "seed": self.seed, "workers": self.workers,
+            "methods": list(self.methods),
+            "tasks": list(self.tasks),
+            "conditions": list(self.conditions),
+            "users": self.users,
+            "episodes_per_cell": self.episodes,
+            "seed": self.seed,
+            "workers": self.workers,
             "executor": self.executor,
             "runs": {method: str(path) for method, path in sorted(self.run_dirs.items())},
             "vocabulary": str(self.vocabulary_path) if self.vocabulary_path else "default (lilac_robot/users/vocabulary.json)",
@@ -99,7 +104,9 @@ def resolve_method_runs(runs: Sequence[Path], methods: Sequence[str]) -> dict[st
             found[kind] = candidate
     missing = [m for m in methods if m in MODEL_METHODS and m not in found]
     if missing:
-        raise UserInputError(f"no run among --runs holds a {missing[0]} model; train one with lilac train --model {missing[0]} and pass its folder")
+        raise UserInputError(
+            f"no run among --runs holds a {missing[0]} model; train one with lilac train --model {missing[0]} and pass its folder"
+        )
     chosen = {m: found[m] for m in methods if m in MODEL_METHODS}
     for method, run_dir in chosen.items():
         load_run(run_dir, (method,))  # every file validated here: a worker that cannot load its run would be respawned forever
@@ -204,7 +211,9 @@ def run_evaluation(config: EvaluationConfig, out_dir: Path, *, progress: bool = 
         started = time.perf_counter()
         records, interrupted = run_episodes(config, specs, progress)
         settings = config.settings() | {
-            "interrupted": interrupted, "episodes_run": len(records), "episodes_planned": len(specs),
+            "interrupted": interrupted,
+            "episodes_run": len(records),
+            "episodes_planned": len(specs),
             "wall_time_s": round(time.perf_counter() - started, 1),
         }
         results = write_outputs(tmp, records, settings)

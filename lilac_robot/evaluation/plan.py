@@ -45,8 +45,7 @@ class EpisodeSpec:
     @property
     def user_seed(self) -> int:
         """Seed of the user's random choices; independent of the method (paired comparisons)."""
-        entropy = [self.seed, TASK_IDS.index(self.task), EVALUATION_CONDITIONS.index(self.condition),
-                   USER_GROUP_NAMES.index(self.users)]
+        entropy = [self.seed, TASK_IDS.index(self.task), EVALUATION_CONDITIONS.index(self.condition), USER_GROUP_NAMES.index(self.users)]
         return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
@@ -54,8 +53,9 @@ class EpisodePlan(Sequence[EpisodeSpec]):
     """Every episode of the grid, ordered condition -> method -> task -> index, each spec computed
     when asked for (a grid costs no memory however many episodes it has)."""
 
-    def __init__(self, methods: tuple[str, ...], tasks: tuple[str, ...], conditions: tuple[str, ...], users: str, episodes: int,
-                 base_seed: int = 0) -> None:
+    def __init__(
+        self, methods: tuple[str, ...], tasks: tuple[str, ...], conditions: tuple[str, ...], users: str, episodes: int, base_seed: int = 0
+    ) -> None:
         self.methods, self.tasks, self.conditions = methods, tasks, conditions
         self.users, self.episodes, self.base_seed = users, episodes, base_seed
 

@@ -69,7 +69,9 @@ class EpisodeRunner:
         """What the session polls for input: the simulated user itself."""
         return user
 
-    def run(self, spec: EpisodeSpec, *, on_step=None, log: SessionLogWriter | None = None, time_limit_s: float | None = None) -> EpisodeRecord:
+    def run(
+        self, spec: EpisodeSpec, *, on_step=None, log: SessionLogWriter | None = None, time_limit_s: float | None = None
+    ) -> EpisodeRecord:
         """Run one episode; `on_step(StepInfo, user, world)` is called after every step (videos, narration).
 
         `log` receives every step and an end record holding the task's verdict (`lilac study`);
@@ -82,8 +84,9 @@ class EpisodeRunner:
         controller = self.controller_for(spec)
         controller.reset(observation)
         profile = profile_for_episode(spec.users, spec.episode_index)
-        user = SimulatedUser(spec.task, spec.method, profile, self.vocabulary, spec.user_seed, self.control_rate_hz,
-                             ambiguous=spec.condition == "ambiguous")
+        user = SimulatedUser(
+            spec.task, spec.method, profile, self.vocabulary, spec.user_seed, self.control_rate_hz, ambiguous=spec.condition == "ambiguous"
+        )
         user.reset(observation)
 
         z_sent: list[np.ndarray] = []
@@ -117,10 +120,19 @@ class EpisodeRunner:
         cause = None if success else (status.failure_cause or _session_cause(result.outcome))
         positions = np.asarray(path)
         return EpisodeRecord(
-            method=spec.method, task=spec.task, condition=spec.condition, user=profile.name, seed=spec.seed,
-            success=success, failure_cause=cause, time_s=result.steps / self.control_rate_hz,
-            corrections=user.corrections, mode_switches=user.mode_switches,
+            method=spec.method,
+            task=spec.task,
+            condition=spec.condition,
+            user=profile.name,
+            seed=spec.seed,
+            success=success,
+            failure_cause=cause,
+            time_s=result.steps / self.control_rate_hz,
+            corrections=user.corrections,
+            mode_switches=user.mode_switches,
             input_jerk=input_jerk(np.asarray(z_sent).reshape(-1, 2), self.control_rate_hz),
-            path_length_m=path_length(positions), ee_path_base=positions,
-            correction_active=np.asarray(correcting, dtype=bool), events=list(user.events),
+            path_length_m=path_length(positions),
+            ee_path_base=positions,
+            correction_active=np.asarray(correcting, dtype=bool),
+            events=list(user.events),
         )

@@ -73,7 +73,9 @@ def task_objects() -> dict[str, frozenset[str]]:
     from lilac_robot.world.tasks import TASK_SPECS  # MuJoCo loads with it; only needed once a match is checked
 
     return {
-        task: frozenset(spec.involved) | ({"pedestal"} if spec.watches_pedestal else set()) | ({"marbles"} if spec.target_container else set())
+        task: frozenset(spec.involved)
+        | ({"pedestal"} if spec.watches_pedestal else set())
+        | ({"marbles"} if spec.target_container else set())
         for task, spec in TASK_SPECS.items()
     }
 

@@ -64,7 +64,9 @@ class SentenceEncoder:
         self.name = DEFAULT_ENCODER if name_or_path is None else str(name_or_path)
         path = resolve_encoder_path(name_or_path)
         if not Path(path).exists() and os.environ.get("HF_HUB_OFFLINE") == "1":
-            raise UserInputError(f"the sentence encoder {path!r} is not a local folder and the hub is offline; give the path of a downloaded model")
+            raise UserInputError(
+                f"the sentence encoder {path!r} is not a local folder and the hub is offline; give the path of a downloaded model"
+            )
         self._model = SentenceTransformer(path, device="cpu")
         dimension = getattr(self._model, "get_embedding_dimension", None) or self._model.get_sentence_embedding_dimension
         dim = dimension()
@@ -158,7 +160,9 @@ class SentenceEncoder:
         try:
             with warnings.catch_warnings(), _quiet_loggers("sentence_transformers", "transformers"), torch.inference_mode():
                 warnings.simplefilter("ignore")  # deprecation and tracer notices; the check below decides
-                traced = torch.jit.trace(Positional(self._model).eval(), tuple(example[k] for k in tensor_keys), strict=False, check_trace=False)
+                traced = torch.jit.trace(
+                    Positional(self._model).eval(), tuple(example[k] for k in tensor_keys), strict=False, check_trace=False
+                )
                 frozen = torch.jit.optimize_for_inference(torch.jit.freeze(traced.eval()))
 
             def forward(text: str) -> np.ndarray:

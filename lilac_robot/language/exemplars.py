@@ -134,11 +134,15 @@ class ExemplarIndex:
             raise ValueError("an exemplar index needs one intent and one embedding row per utterance")
         if len(set(self.utterances)) != len(self.utterances):
             raise ValueError("exemplar utterances must be distinct")
-        if set(self.utterances[self.training_size :]) != set(self.stands_for) or not set(self.stands_for.values()) <= set(self.utterances[: self.training_size]):
+        if set(self.utterances[self.training_size :]) != set(self.stands_for) or not set(self.stands_for.values()) <= set(
+            self.utterances[: self.training_size]
+        ):
             raise ValueError("taught phrases must be the last rows of an index and stand for its training exemplars")
         if self.classifier is None and self.size:
             object.__setattr__(self, "classifier", IntentClassifier.fit(self.embeddings, self.intents))
-        elif self.classifier is not None and (set(self.classifier.intents) != set(self.intents) or self.classifier.weights.shape[0] != self.embeddings.shape[1]):
+        elif self.classifier is not None and (
+            set(self.classifier.intents) != set(self.intents) or self.classifier.weights.shape[0] != self.embeddings.shape[1]
+        ):
             raise ValueError("the intent classifier was trained on other intents or embeddings than the exemplars")
 
     @property
@@ -216,8 +220,17 @@ class ExemplarIndex:
             embeddings = np.load(directory / EMBEDDINGS_FILE, allow_pickle=False)
             classifier = IntentClassifier.load(directory) if (directory / CLASSIFIER_FILE).is_file() else None
             if classifier is None and meta["utterances"]:
-                log.info("%s has no %s (written before intent classification); fitting it from the stored exemplars", directory, CLASSIFIER_FILE)
-            return cls(tuple(meta["utterances"]), tuple(meta["intents"]), embeddings.astype(np.float32), float(meta["threshold"]), meta.get("selection", {}), classifier)
+                log.info(
+                    "%s has no %s (written before intent classification); fitting it from the stored exemplars", directory, CLASSIFIER_FILE
+                )
+            return cls(
+                tuple(meta["utterances"]),
+                tuple(meta["intents"]),
+                embeddings.astype(np.float32),
+                float(meta["threshold"]),
+                meta.get("selection", {}),
+                classifier,
+            )
         except (OSError, ValueError, KeyError, TypeError) as error:
             raise UserInputError(f"the exemplar index in {directory} is missing or damaged ({error}); retrain the run") from None
 
@@ -235,7 +248,9 @@ def choose_threshold(embeddings: np.ndarray, intents: tuple[str, ...], distracto
     same_intent = np.array([intents[i] == intents[j] for i, j in enumerate(nearest)], dtype=bool)
     positives = best[same_intent & np.isfinite(best)]
     confusions = int(np.sum(~same_intent & np.isfinite(best)))
-    negatives = np.max(np.asarray(distractor_embeddings, dtype=np.float64) @ embeddings.T, axis=1) if len(distractor_embeddings) else np.zeros(0)
+    negatives = (
+        np.max(np.asarray(distractor_embeddings, dtype=np.float64) @ embeddings.T, axis=1) if len(distractor_embeddings) else np.zeros(0)
+    )
     report: dict[str, Any] = {
         "method": "leave-one-out paraphrases vs distractors",
         "positives": int(len(positives)),

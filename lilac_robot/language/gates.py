@@ -94,7 +94,9 @@ class LearnedGate:
         except (OSError, KeyError, ValueError, RuntimeError) as error:
             raise UserInputError(f"the learned gate {path} is missing or damaged ({error}); retrain the run") from None
         if weights.ndim != 2 or weights.shape[1] != len(ALPHA_VALUES) or bias.shape != (len(ALPHA_VALUES),):
-            raise UserInputError(f"the learned gate {path} has weights {weights.shape} and bias {bias.shape}, expected (dim, 3) and (3,); retrain the run")
+            raise UserInputError(
+                f"the learned gate {path} has weights {weights.shape} and bias {bias.shape}, expected (dim, 3) and (3,); retrain the run"
+            )
         return cls(weights, bias)
 
 
@@ -103,7 +105,9 @@ def read_alpha_table(path: Path) -> dict[str, float]:
     try:
         table = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise UserInputError(f"cannot read the alpha table {path} ({error}); give a JSON object mapping utterances to 0, 0.5 or 1") from None
+        raise UserInputError(
+            f"cannot read the alpha table {path} ({error}); give a JSON object mapping utterances to 0, 0.5 or 1"
+        ) from None
     if not isinstance(table, dict):
         raise UserInputError(f"the alpha table {path} is not a JSON object; give an object mapping utterances to 0, 0.5 or 1")
     bad = [k for k, v in table.items() if not isinstance(v, (int, float)) or float(v) not in ALPHA_VALUES]

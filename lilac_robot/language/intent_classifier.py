@@ -56,7 +56,9 @@ class IntentClassifier:
 
     def __post_init__(self) -> None:
         if self.weights.ndim != 2 or self.weights.shape[1] != len(self.intents) or self.bias.shape != (len(self.intents),):
-            raise ValueError(f"an intent classifier over {len(self.intents)} intents needs weights (d, {len(self.intents)}) and bias ({len(self.intents)},)")
+            raise ValueError(
+                f"an intent classifier over {len(self.intents)} intents needs weights (d, {len(self.intents)}) and bias ({len(self.intents)},)"
+            )
 
     def probabilities(self, embedding: np.ndarray) -> np.ndarray:
         """p(intent = intents[c] | embedding), shape (K,)."""
@@ -69,7 +71,9 @@ class IntentClassifier:
         return IntentPrediction(self.intents[best], float(probabilities[best]))
 
     @classmethod
-    def fit(cls, embeddings: np.ndarray, intents: tuple[str, ...], l2: float = DEFAULT_L2, start: IntentClassifier | None = None) -> IntentClassifier:
+    def fit(
+        cls, embeddings: np.ndarray, intents: tuple[str, ...], l2: float = DEFAULT_L2, start: IntentClassifier | None = None
+    ) -> IntentClassifier:
         """Fit on (N, d) unit exemplar embeddings and their N intent ids (at least one); `start`, a
         classifier over the same intents, warm-starts the fit (a refit after teaching a phrase)."""
         classes = tuple(sorted(set(intents)))
@@ -78,7 +82,9 @@ class IntentClassifier:
         if start is not None and start.intents != classes:
             raise ValueError(f"a warm start needs a classifier over the intents {classes}, got {start.intents}")
         labels = np.array([classes.index(i) for i in intents], dtype=int)
-        weights, bias = fit_softmax_regression(embeddings, labels, len(classes), l2, start=None if start is None else (start.weights, start.bias))
+        weights, bias = fit_softmax_regression(
+            embeddings, labels, len(classes), l2, start=None if start is None else (start.weights, start.bias)
+        )
         return cls(classes, weights, bias)
 
     def save(self, directory: Path) -> None:

@@ -62,7 +62,9 @@ OBJECT_OF_WORD: Final[dict[str, str]] = {
     "marble": "marbles", "marbles": "marbles",
 }  # fmt: skip
 # A noun that only modifies the next one names no object of its own ("fruit basket", "cereal bowl").
-MODIFIER_NOUNS: Final[frozenset[tuple[str, str]]] = frozenset({("fruit", "basket"), ("fruit", "baskets"), ("cereal", "bowl"), ("coffee", "mug"), ("coffee", "cup")})
+MODIFIER_NOUNS: Final[frozenset[tuple[str, str]]] = frozenset(
+    {("fruit", "basket"), ("fruit", "baskets"), ("cereal", "bowl"), ("coffee", "mug"), ("coffee", "cup")}
+)
 
 # Kinds of motion a verb names, beyond the directions: pouring and turning.
 VERB_CLASS_OF_WORD: Final[dict[str, str]] = {
@@ -133,11 +135,17 @@ STILL_VERBS_ALONE: Final[frozenset[str]] = frozenset({"hold", "stay", "remain"})
 DETERMINERS: Final[frozenset[str]] = frozenset({"the", "a", "an", "its", "this", "that", "my", "your", "their"})
 NOUN_MARKERS: Final[frozenset[str]] = DETERMINERS | {"little"}
 # "don't move", "never go anywhere", "no moving": a negated motion word with nothing it goes towards.
-MOTION_WORDS: Final[frozenset[str]] = frozenset({"move", "moves", "moving", "go", "goes", "going", "budge", "budging", "motion", "movement", "moved"})
+MOTION_WORDS: Final[frozenset[str]] = frozenset(
+    {"move", "moves", "moving", "go", "goes", "going", "budge", "budging", "motion", "movement", "moved"}
+)
 
 # The content words of a request (each said once, `reading`), and the verbs among them.
-CONTENT_WORDS: Final[frozenset[str]] = CARRY_VERBS | MOTION_WORDS | frozenset(DIRECTION_OF_WORD) | frozenset(OBJECT_OF_WORD) | frozenset(VERB_CLASS_OF_WORD)
+CONTENT_WORDS: Final[frozenset[str]] = (
+    CARRY_VERBS | MOTION_WORDS | frozenset(DIRECTION_OF_WORD) | frozenset(OBJECT_OF_WORD) | frozenset(VERB_CLASS_OF_WORD)
+)
 VERBS: Final[frozenset[str]] = CARRY_VERBS | MOTION_WORDS | frozenset(VERB_CLASS_OF_WORD)
 # Words that join a further verb to a request ("grab the cup and pour", "tip it so it empties",
 # "rotate the cup to empty it", "hold it over the mug without bumping it").
-CONNECTIVES: Final[frozenset[str]] = frozenset({"and", "then", "so", "to", "until", "till", "while", "before", "after", "or", "once", "without"})
+CONNECTIVES: Final[frozenset[str]] = frozenset(
+    {"and", "then", "so", "to", "until", "till", "while", "before", "after", "or", "once", "without"}
+)

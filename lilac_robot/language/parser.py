@@ -76,7 +76,9 @@ class UtteranceParser:
     """Utterance -> ParseResult: screening, the lexical reading (stop, self-repair, negation), the
     encoder, the exemplar index, the consistency check and the gate."""
 
-    def __init__(self, index: ExemplarIndex, gate: AlphaGate, encoder: SentenceEncoder, *, intent_rule: str = "classifier", lexical: bool = True) -> None:
+    def __init__(
+        self, index: ExemplarIndex, gate: AlphaGate, encoder: SentenceEncoder, *, intent_rule: str = "classifier", lexical: bool = True
+    ) -> None:
         """`intent_rule` and `lexical` exist to measure alternatives (`lilac retrieval`); the
         defaults are what runs use: the intent classifier, with the lexical reading and the
         consistency check on (`lexical=False`: the whole cleaned text is encoded, no stop, no check)."""
@@ -118,9 +120,33 @@ class UtteranceParser:
         match = self.index.match(embedding, self.intent_rule)
         reason = self._refusal(reading, match)
         if reason is not None:
-            return ParseResult(text, match.exemplar, match.intent, match.similarity, False, None, self.gate.name, closest, reason, match.confidence, match.taught)
+            return ParseResult(
+                text,
+                match.exemplar,
+                match.intent,
+                match.similarity,
+                False,
+                None,
+                self.gate.name,
+                closest,
+                reason,
+                match.confidence,
+                match.taught,
+            )
         alpha = self._alpha(reading.request, embedding, match)
-        return ParseResult(text, match.exemplar, match.intent, match.similarity, True, alpha, self._gate_name(), closest, None, match.confidence, match.taught)
+        return ParseResult(
+            text,
+            match.exemplar,
+            match.intent,
+            match.similarity,
+            True,
+            alpha,
+            self._gate_name(),
+            closest,
+            None,
+            match.confidence,
+            match.taught,
+        )
 
     def _alpha(self, request: str, embedding: np.ndarray, match: Match) -> float:
         """The gate's alpha for the request; a taught phrase gets that of the exemplar it stands for."""
@@ -155,4 +181,10 @@ class UtteranceParser:
             return {"utterance": text, "alpha": None, "gate": self.gate.name, "accepted": False, "reason": reason}
         match = self.index.match(embedding, self.intent_rule)
         alpha = self._alpha(reading.request, embedding, match)
-        return {"utterance": text, "alpha": alpha, "gate": self._gate_name(), "accepted": self._refusal(reading, match) is None, "reason": None}
+        return {
+            "utterance": text,
+            "alpha": alpha,
+            "gate": self._gate_name(),
+            "accepted": self._refusal(reading, match) is None,
+            "reason": None,
+        }

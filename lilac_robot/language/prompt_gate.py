@@ -77,11 +77,15 @@ def parse_answer(reply: str) -> float | None:
 class OpenAICompatibleBackend:
     """Chat completions over HTTP (temperature 0, a few tokens)."""
 
-    def __init__(self, url: str | None = None, model: str | None = None, api_key: str | None = None, timeout_s: float = DEFAULT_TIMEOUT_S) -> None:
+    def __init__(
+        self, url: str | None = None, model: str | None = None, api_key: str | None = None, timeout_s: float = DEFAULT_TIMEOUT_S
+    ) -> None:
         url = url or os.environ.get("LILAC_PROMPT_URL")
         model = model or os.environ.get("LILAC_PROMPT_MODEL")
         if not url or not model:
-            raise UserInputError("the prompt gate needs an endpoint URL and a model name; pass --prompt-url and --prompt-model or set LILAC_PROMPT_URL and LILAC_PROMPT_MODEL")
+            raise UserInputError(
+                "the prompt gate needs an endpoint URL and a model name; pass --prompt-url and --prompt-model or set LILAC_PROMPT_URL and LILAC_PROMPT_MODEL"
+            )
         self.url = url.rstrip("/") + "/chat/completions"
         self.model = model
         self.api_key = api_key or os.environ.get("LILAC_PROMPT_API_KEY") or os.environ.get("OPENAI_API_KEY")
@@ -90,7 +94,9 @@ class OpenAICompatibleBackend:
 
     def complete(self, prompt: str) -> str:
         """POST the prompt as one user message; return choices[0].message.content."""
-        body = json.dumps({"model": self.model, "messages": [{"role": "user", "content": prompt}], "temperature": 0, "max_tokens": 8}).encode()
+        body = json.dumps(
+            {"model": self.model, "messages": [{"role": "user", "content": prompt}], "temperature": 0, "max_tokens": 8}
+        ).encode()
         headers = {"Content-Type": "application/json"}
         if self.api_key:
             headers["Authorization"] = f"Bearer {self.api_key}"
@@ -120,7 +126,9 @@ class TransformersBackend:
 
         inputs = self.tokenizer(prompt, return_tensors="pt")
         with torch.no_grad():
-            output = self.model.generate(**inputs, max_new_tokens=self.max_new_tokens, do_sample=False, pad_token_id=self.tokenizer.eos_token_id)
+            output = self.model.generate(
+                **inputs, max_new_tokens=self.max_new_tokens, do_sample=False, pad_token_id=self.tokenizer.eos_token_id
+            )
         return str(self.tokenizer.decode(output[0, inputs["input_ids"].shape[1] :], skip_special_tokens=True))
 
 
@@ -145,7 +153,9 @@ class PromptGate:
             return self._fall_back(utterance, embedding, exemplar, f"{self.backend.description} failed: {error}")
         alpha = parse_answer(reply)
         if alpha is None:
-            return self._fall_back(utterance, embedding, exemplar, f"{self.backend.description} replied {reply[:80]!r}, which names no category")
+            return self._fall_back(
+                utterance, embedding, exemplar, f"{self.backend.description} replied {reply[:80]!r}, which names no category"
+            )
         self.last_fallback_reason = None
         self.cache[utterance] = alpha
         return alpha

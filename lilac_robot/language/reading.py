@@ -117,7 +117,11 @@ def read_utterance(text: str) -> Reading:
             continue
         if clause_asserted and clause_negated and _bare_no_after_a_direction(clause, words):
             first_asserted, first_negated = next(iter(clause_asserted.values())), next(iter(clause_negated.values()))
-            return Reading(text, refusal=f"not understood: {first_asserted!r} then \"no {first_negated}\" could take {first_asserted!r} back or keep it; say the one direction to go", negated=negated)
+            return Reading(
+                text,
+                refusal=f'not understood: {first_asserted!r} then "no {first_negated}" could take {first_asserted!r} back or keep it; say the one direction to go',
+                negated=negated,
+            )
         for family, word in clause_asserted.items():
             asserted.setdefault(family, word)  # type: ignore[arg-type]
         kept.append(clause)
@@ -161,8 +165,8 @@ def _stem(word: str) -> str:
 def _nothing_left(negated: dict[str, str]) -> str:
     if negated:
         named = ", ".join(repr(word) for word in negated.values())
-        return f"not understood: it only says where not to go (not {named}); say which way to go, or \"stop\""
-    return "not understood: it only says what not to do; say what the robot should do, or \"stop\""
+        return f'not understood: it only says where not to go (not {named}); say which way to go, or "stop"'
+    return 'not understood: it only says what not to do; say what the robot should do, or "stop"'
 
 
 class _Words:
@@ -271,7 +275,10 @@ class _Words:
         while self.word(k) is not None:
             rest.append(k)
             k += 1
-        return not any(self._directions.get(id(self.tokens[m])) or self.word(m) in lexicon.OBJECT_OF_WORD or self.word(m) in lexicon.VERB_CLASS_OF_WORD for m in rest)
+        return not any(
+            self._directions.get(id(self.tokens[m])) or self.word(m) in lexicon.OBJECT_OF_WORD or self.word(m) in lexicon.VERB_CLASS_OF_WORD
+            for m in rest
+        )
 
     # -- self-repair -----------------------------------------------------------------------
     @cached_property

@@ -70,7 +70,9 @@ def fit_softmax_regression(
     else:
         start_weights, start_bias = (np.asarray(a, dtype=np.float64) for a in start)
         if start_weights.shape != (dim, num_classes) or start_bias.shape != (num_classes,):
-            raise ValueError(f"a warm start needs W ({dim}, {num_classes}) and b ({num_classes},), got {start_weights.shape} and {start_bias.shape}")
+            raise ValueError(
+                f"a warm start needs W ({dim}, {num_classes}) and b ({num_classes},), got {start_weights.shape} and {start_bias.shape}"
+            )
         theta0 = np.concatenate([start_weights.ravel(), np.where(absent_offset == 0.0, start_bias, 0.0)])
     result = minimize(loss_and_grad, theta0, jac=True, method="L-BFGS-B", options={"maxiter": max_iterations})
     weights = result.x[: dim * num_classes].reshape(dim, num_classes)

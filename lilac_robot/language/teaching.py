@@ -71,7 +71,10 @@ class TaughtPhrase:
 
 def taught_phrases(index: ExemplarIndex) -> list[TaughtPhrase]:
     """The taught rows of `index`, in row order."""
-    return [TaughtPhrase(u, i, index.stands_for[u]) for u, i in zip(index.utterances[index.training_size :], index.intents[index.training_size :])]
+    return [
+        TaughtPhrase(u, i, index.stands_for[u])
+        for u, i in zip(index.utterances[index.training_size :], index.intents[index.training_size :])
+    ]
 
 
 def teaching_refusal(reading: Reading | None, reason: str | None, intent: str, index: ExemplarIndex) -> str | None:
@@ -175,9 +178,13 @@ class IndexVersions:
                 tensors = {name: handle.get_tensor(name) for name in handle.keys()}
             meta = {key: json.loads(value) for key, value in raw.items()}
         except (OSError, ValueError, SafetensorError) as error:
-            raise UserInputError(f"index version {version} of {self.run_dir} is missing or damaged ({error}); choose another or delete {self.folder / CURRENT_FILE} to go back to the trained exemplars") from None
+            raise UserInputError(
+                f"index version {version} of {self.run_dir} is missing or damaged ({error}); choose another or delete {self.folder / CURRENT_FILE} to go back to the trained exemplars"
+            ) from None
         if meta.get("format") != TAUGHT_FORMAT:
-            raise UserInputError(f"{path} is not a taught-phrases file; delete {self.folder / CURRENT_FILE} to go back to the trained exemplars")
+            raise UserInputError(
+                f"{path} is not a taught-phrases file; delete {self.folder / CURRENT_FILE} to go back to the trained exemplars"
+            )
         return meta, tensors
 
     def parent_of(self, version: int) -> int:
@@ -191,7 +198,9 @@ class IndexVersions:
             return base
         meta, tensors = self._read(version)
         if meta.get("base") != base_fingerprint(self.run_dir):
-            raise UserInputError(f"index version {version} of {self.run_dir} was taught to other exemplars than the run has now (it was retrained); delete {self.folder} to start teaching afresh")
+            raise UserInputError(
+                f"index version {version} of {self.run_dir} was taught to other exemplars than the run has now (it was retrained); delete {self.folder} to start teaching afresh"
+            )
         try:
             phrases = [TaughtPhrase(p["phrase"], p["intent"], p["stands_for"]) for p in meta["phrases"]]
             classifier = IntentClassifier(tuple(meta["intents"]), tensors["classifier_weights"], tensors["classifier_bias"])
@@ -205,7 +214,9 @@ class IndexVersions:
                 {p.phrase: p.stands_for for p in phrases},
             )
         except (ValueError, KeyError, TypeError) as error:
-            raise UserInputError(f"index version {version} of {self.run_dir} is damaged ({error}); delete {self.folder / CURRENT_FILE} to go back to the trained exemplars") from None
+            raise UserInputError(
+                f"index version {version} of {self.run_dir} is damaged ({error}); delete {self.folder / CURRENT_FILE} to go back to the trained exemplars"
+            ) from None
 
     def save(self, index: ExemplarIndex, parent: int) -> int:
         """Write `index`'s taught phrases as a new version on top of `parent` and make it current."""

@@ -17,7 +17,9 @@ from typing import Final
 
 from lilac_robot.language import lexicon
 
-_TOKEN: Final[re.Pattern[str]] = re.compile(r"(?P<word>[^\W_]+(?:['\u2019\u02bc\-][^\W_]+)*)|(?P<boundary>-{2,}|\s-\s|[,;:.!?\u2026\u2014\u2013]+)")
+_TOKEN: Final[re.Pattern[str]] = re.compile(
+    r"(?P<word>[^\W_]+(?:['\u2019\u02bc\-][^\W_]+)*)|(?P<boundary>-{2,}|\s-\s|[,;:.!?\u2026\u2014\u2013]+)"
+)
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,12 @@ def _join_words(tokens: list[Token]) -> list[Token]:
     joined: list[Token] = []
     for token in tokens:
         previous = joined[-1] if joined else None
-        if previous is not None and previous.word is not None and token.word is not None and (previous.word, token.word) in lexicon.JOINED_WORDS:
+        if (
+            previous is not None
+            and previous.word is not None
+            and token.word is not None
+            and (previous.word, token.word) in lexicon.JOINED_WORDS
+        ):
             joined[-1] = Token(lexicon.JOINED_WORDS[(previous.word, token.word)], previous.start, token.end)
         else:
             joined.append(token)

@@ -30,8 +30,14 @@ def assess_run(run: Run, episodes: Sequence[Episode], where: str, seed: int = 0)
     missing = sorted({n for n in object_names for e in episodes if n not in e.object_names})
     if missing:
         raise UserInputError(f"{where} does not track {missing[0]!r}, which the run's state needs; evaluate on a dataset of the same scene")
-    samples = build_samples(episodes, str(run.config["action_space"]), object_names, need_language=run.kind != "nolang", where=where,
-                            state_features=run.state_features)
+    samples = build_samples(
+        episodes,
+        str(run.config["action_space"]),
+        object_names,
+        need_language=run.kind != "nolang",
+        where=where,
+        state_features=run.state_features,
+    )
     embedding_rows = np.zeros(len(samples.utterances) + 1, dtype=int)
     if samples.utterances:
         name = run.encoder_name

@@ -64,8 +64,12 @@ def _rotation_6d_one(quat_wxyz: np.ndarray) -> tuple[float, ...]:
     norm_sq = w * w + x * x + y * y + z * z
     s = 2.0 / norm_sq  # dividing by |q|^2 normalises the quaternion inside the formula
     return (
-        1 - s * (y * y + z * z), s * (x * y + w * z), s * (x * z - w * y),
-        s * (x * y - w * z), 1 - s * (x * x + z * z), s * (y * z + w * x),
+        1 - s * (y * y + z * z),
+        s * (x * y + w * z),
+        s * (x * z - w * y),
+        s * (x * y - w * z),
+        1 - s * (x * x + z * z),
+        s * (y * z + w * x),
     )
 
 

@@ -171,7 +171,9 @@ class LatentActionModel(nn.Module):
         """z = tanh(Encoder([h', a])) (B, n), in [-1, 1]."""
         return torch.tanh(self.encoder_head(torch.cat([fused, action], dim=-1)))
 
-    def forward(self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """(a_hat (B, d), loss) for a batch of normalised states and actions: a_hat = B^T z with
         z = `latent`, loss = mean (a_hat - a)^2 (module docstring)."""
         fused = self.fused(state, language, alpha)
@@ -192,8 +194,14 @@ class ImitationPolicy(nn.Module):
         self.action_head = mlp((hidden, hidden, config.action_dim))
         self.gripper_head = nn.Linear(hidden, 1)
 
-    def forward(self, state: torch.Tensor, language: torch.Tensor, alpha: torch.Tensor, action: torch.Tensor | None = None,
-                gripper: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    def forward(
+        self,
+        state: torch.Tensor,
+        language: torch.Tensor,
+        alpha: torch.Tensor,
+        action: torch.Tensor | None = None,
+        gripper: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """(a_hat (B, d) normalised, gripper logit (B,), loss): loss = mean (a_hat - a)^2 +
         BCE(logit, gripper) with the targets `action` (B, d) and `gripper` (B,) 0/1, None without them."""
         fused = self.context(state, language, alpha)

@@ -67,12 +67,16 @@ class Normalization:
             if not np.all(np.isfinite(getattr(self, name))):
                 raise UserInputError(f"{where}: {name} holds non-finite values; retrain the run on valid data")
         if np.any(self.state_std < STD_FLOOR):
-            raise UserInputError(f"{where}: state_std holds {self.state_std.min():g}, below the floor {STD_FLOOR:g} training uses; retrain the run")
+            raise UserInputError(
+                f"{where}: state_std holds {self.state_std.min():g}, below the floor {STD_FLOOR:g} training uses; retrain the run"
+            )
         speeds = self.action_scale * control_rate_hz
         if np.any(self.action_scale <= 0) or np.any(speeds > MAX_SCALE_SPEED):
             worst = float(self.action_scale.min() if np.any(self.action_scale <= 0) else self.action_scale.max())
-            raise UserInputError(f"{where}: action_scale holds {worst:g}, outside (0, {MAX_SCALE_SPEED / control_rate_hz:g}] per step "
-                                 f"(a full deflection beyond {MAX_SCALE_SPEED:g} m/s or rad/s); retrain the run on valid data")
+            raise UserInputError(
+                f"{where}: action_scale holds {worst:g}, outside (0, {MAX_SCALE_SPEED / control_rate_hz:g}] per step "
+                f"(a full deflection beyond {MAX_SCALE_SPEED:g} m/s or rad/s); retrain the run on valid data"
+            )
 
     @classmethod
     def from_json(cls, value: dict[str, Any], state_dim: int, action_dim: int) -> Normalization:

@@ -51,8 +51,19 @@ NORMALIZATION_FILE: Final[str] = "normalization.json"
 METRICS_FILE: Final[str] = "metrics.json"
 RUN_KIND: Final[str] = "run"
 # Every file `lilac train` writes (how a run from before output markers is recognised, `folders`).
-RUN_FILES: Final[frozenset[str]] = frozenset({CONFIG_FILE, WEIGHTS_FILE, NORMALIZATION_FILE, METRICS_FILE, INDEX_FILE, EMBEDDINGS_FILE,
-                                              CLASSIFIER_FILE, GATE_CONFIG_FILE, LEARNED_WEIGHTS_FILE})
+RUN_FILES: Final[frozenset[str]] = frozenset(
+    {
+        CONFIG_FILE,
+        WEIGHTS_FILE,
+        NORMALIZATION_FILE,
+        METRICS_FILE,
+        INDEX_FILE,
+        EMBEDDINGS_FILE,
+        CLASSIFIER_FILE,
+        GATE_CONFIG_FILE,
+        LEARNED_WEIGHTS_FILE,
+    }
+)
 LOADABLE_STATUSES: Final[tuple[str, ...]] = ("complete", "interrupted")
 MAX_MODEL_DIM: Final[int] = 4096  # any dimension in a run's model section (bounds what loading allocates)
 
@@ -95,7 +106,14 @@ def save_weights(directory: Path, model: torch.nn.Module, state: dict[str, torch
     write_bytes_atomic(Path(directory) / WEIGHTS_FILE, save(tensors))
 
 
-def write_run(directory: Path, config: dict[str, Any], model: torch.nn.Module, normalization: Normalization, index: ExemplarIndex, learned_gate: LearnedGate) -> None:
+def write_run(
+    directory: Path,
+    config: dict[str, Any],
+    model: torch.nn.Module,
+    normalization: Normalization,
+    index: ExemplarIndex,
+    learned_gate: LearnedGate,
+) -> None:
     """Write every file of a run into an existing `directory` (metrics.json is written separately)."""
     directory = Path(directory)
     write_json_atomic(directory / CONFIG_FILE, {"schema_version": RUN_SCHEMA_VERSION, "format": RUN_FORMAT, **config})
@@ -119,7 +137,9 @@ def read_config(run_dir: Path) -> dict[str, Any]:
     if not isinstance(config, dict) or config.get("format") != RUN_FORMAT:
         raise UserInputError(f"{path} is not a lilac-robot run config; give the --out folder of lilac train")
     if config.get("schema_version") != RUN_SCHEMA_VERSION:
-        raise UserInputError(f"{run_dir} uses run schema version {config.get('schema_version')}, this lilac-robot reads version {RUN_SCHEMA_VERSION}; retrain the run")
+        raise UserInputError(
+            f"{run_dir} uses run schema version {config.get('schema_version')}, this lilac-robot reads version {RUN_SCHEMA_VERSION}; retrain the run"
+        )
     warn_if_newer(config.get("lilac_robot_version"), path)  # before the kind check: a newer version may know more kinds
     kind = config.get("model", {}).get("kind") if isinstance(config.get("model"), dict) else None
     if kind not in MODEL_KINDS:
@@ -138,8 +158,10 @@ def require_finished(run_dir: Path) -> dict[str, Any]:
         raise UserInputError(f"{path} is not valid JSON ({error}); retrain the run") from None
     status = metrics.get("status") if isinstance(metrics, dict) else None
     if status not in LOADABLE_STATUSES or (status == "interrupted" and metrics.get("best_val_loss") is None):
-        raise UserInputError(f"{run_dir} is not a finished run ({METRICS_FILE} says status {status!r}: its training was stopped "
-                             "before it finished an epoch or was killed); retrain the run")
+        raise UserInputError(
+            f"{run_dir} is not a finished run ({METRICS_FILE} says status {status!r}: its training was stopped "
+            "before it finished an epoch or was killed); retrain the run"
+        )
     return metrics
 
 
@@ -158,7 +180,9 @@ def _read_weights(run_dir: Path, model: torch.nn.Module, kind: str) -> dict[str,
         if name not in state:
             raise UserInputError(f"{path} lacks parameter {name!r} of a {kind} model; the run is from another model version, retrain it")
         if tuple(state[name].shape) != tuple(tensor.shape):
-            raise UserInputError(f"{path} has {name} of shape {tuple(state[name].shape)}, its config needs {tuple(tensor.shape)}; retrain the run")
+            raise UserInputError(
+                f"{path} has {name} of shape {tuple(state[name].shape)}, its config needs {tuple(tensor.shape)}; retrain the run"
+            )
         if not state[name].dtype.is_floating_point or not bool(torch.isfinite(state[name]).all()):
             raise UserInputError(f"{path} has non-finite or non-float values in {name}; retrain the run")
     extra = sorted(set(state) - set(expected))
@@ -173,11 +197,15 @@ def _read_language(run_dir: Path, language_dim: int) -> tuple[ExemplarIndex, Lea
 
     index = ExemplarIndex.load(run_dir)
     if index.embeddings.ndim != 2 or index.embeddings.shape[1] != language_dim:
-        raise UserInputError(f"{run_dir}'s exemplar embeddings have shape {index.embeddings.shape}, its model expects {language_dim} columns; retrain the run")
+        raise UserInputError(
+            f"{run_dir}'s exemplar embeddings have shape {index.embeddings.shape}, its model expects {language_dim} columns; retrain the run"
+        )
     if not np.all(np.isfinite(index.embeddings)):
         raise UserInputError(f"{run_dir / EMBEDDINGS_FILE} holds non-finite embeddings; retrain the run")
     if not 0.0 < index.threshold <= 1.0:
-        raise UserInputError(f"{run_dir / INDEX_FILE} has threshold {index.threshold}; a cosine-similarity threshold must be in (0, 1], retrain the run")
+        raise UserInputError(
+            f"{run_dir / INDEX_FILE} has threshold {index.threshold}; a cosine-similarity threshold must be in (0, 1], retrain the run"
+        )
     if index.classifier is not None and not (np.all(np.isfinite(index.classifier.weights)) and np.all(np.isfinite(index.classifier.bias))):
         raise UserInputError(f"{run_dir / CLASSIFIER_FILE} holds non-finite weights; retrain the run")
     try:
@@ -188,7 +216,9 @@ def _read_language(run_dir: Path, language_dim: int) -> tuple[ExemplarIndex, Lea
         if not np.all(np.isfinite(getattr(gate, name))):
             raise UserInputError(f"{run_dir / LEARNED_WEIGHTS_FILE} holds non-finite values in {name}; retrain the run")
     if gate.weights.shape[0] != language_dim:
-        raise UserInputError(f"{run_dir / LEARNED_WEIGHTS_FILE} has weights for {gate.weights.shape[0]}-D embeddings, the run uses {language_dim}; retrain the run")
+        raise UserInputError(
+            f"{run_dir / LEARNED_WEIGHTS_FILE} has weights for {gate.weights.shape[0]}-D embeddings, the run uses {language_dim}; retrain the run"
+        )
     return index, gate
 
 
@@ -203,13 +233,19 @@ def load_run(run_dir: Path, kinds: tuple[str, ...] = MODEL_KINDS) -> Run:
     dims = {name: value for name, value in asdict(model_config).items() if name != "kind"}
     bad = [name for name, value in dims.items() if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_MODEL_DIM]
     if bad:
-        raise UserInputError(f"{run_dir}/{CONFIG_FILE} has model {bad[0]} {dims[bad[0]]!r}; it must be a whole number from 1 to {MAX_MODEL_DIM}, retrain the run")
+        raise UserInputError(
+            f"{run_dir}/{CONFIG_FILE} has model {bad[0]} {dims[bad[0]]!r}; it must be a whole number from 1 to {MAX_MODEL_DIM}, retrain the run"
+        )
     if model_config.kind not in kinds:
-        raise UserInputError(f"{run_dir} holds a {model_config.kind} model, but this needs one of: {', '.join(kinds)}; give a run trained with --model {kinds[0]}")
+        raise UserInputError(
+            f"{run_dir} holds a {model_config.kind} model, but this needs one of: {', '.join(kinds)}; give a run trained with --model {kinds[0]}"
+        )
     require_finished(run_dir)
     control_rate_hz = config.get("control_rate_hz")
     if isinstance(control_rate_hz, bool) or not isinstance(control_rate_hz, int | float) or not 0 < control_rate_hz < float("inf"):
-        raise UserInputError(f"{run_dir}/{CONFIG_FILE} has control_rate_hz {control_rate_hz!r}; it must be a positive number of Hz, retrain the run")
+        raise UserInputError(
+            f"{run_dir}/{CONFIG_FILE} has control_rate_hz {control_rate_hz!r}; it must be a positive number of Hz, retrain the run"
+        )
     try:
         model = build_model(model_config)
     except (TypeError, ValueError, RuntimeError) as error:

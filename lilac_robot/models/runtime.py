@@ -46,7 +46,9 @@ from lilac_robot.robot.base import Observation
 log = logging.getLogger(__name__)
 
 
-def gate_for_run(run: Run, name: str | None = None, *, table_path: Path | None = None, prompt_backend: PromptBackend | None = None) -> AlphaGate:
+def gate_for_run(
+    run: Run, name: str | None = None, *, table_path: Path | None = None, prompt_backend: PromptBackend | None = None
+) -> AlphaGate:
     """The gate `name` (default: the run's) built on the run's learned gate (every fallback ends there)."""
     name = name or str(run.config.get("gate", "learned"))
     if name == "learned":
@@ -200,13 +202,23 @@ class _LanguageRuntime:
         self.action_scale = run.normalization.action_scale.astype(np.float32)
 
     @classmethod
-    def load(cls, run_dir: Path, gate: str | None = None, *, table_path: Path | None = None, prompt_backend: PromptBackend | None = None, encoder: SentenceEncoder | None = None):  # noqa: ANN206 -- returns cls
+    def load(
+        cls,
+        run_dir: Path,
+        gate: str | None = None,
+        *,
+        table_path: Path | None = None,
+        prompt_backend: PromptBackend | None = None,
+        encoder: SentenceEncoder | None = None,
+    ):  # noqa: ANN206 -- returns cls
         """Load a run of one of `cls.kinds`; one sentence if it is another model or damaged."""
         run = load_run(Path(run_dir), cls.kinds)
         name = run.encoder_name
         encoder = encoder or shared_encoder(None if name == DEFAULT_ENCODER else name)
         if encoder.dim != run.model_config.language_dim:
-            raise UserInputError(f"the sentence encoder {name} gives {encoder.dim}-D embeddings, the run needs {run.model_config.language_dim}; use the encoder the run was trained with")
+            raise UserInputError(
+                f"the sentence encoder {name} gives {encoder.dim}-D embeddings, the run needs {run.model_config.language_dim}; use the encoder the run was trained with"
+            )
         encoder.remember(run.index.utterances, run.index.embeddings)  # a known exemplar needs no forward pass
         return cls(run, gate_for_run(run, gate, table_path=table_path, prompt_backend=prompt_backend), encoder)
 
@@ -254,7 +266,9 @@ class _LanguageRuntime:
 
     def normalised_state(self, observation: Observation) -> np.ndarray:
         """(D,) float32 (s - mean) / std of an observation."""
-        return (state_vector(observation, self.object_names, self.state_features).astype(np.float32) - self._state_mean) * self._state_inv_std
+        return (
+            state_vector(observation, self.object_names, self.state_features).astype(np.float32) - self._state_mean
+        ) * self._state_inv_std
 
     def language_of(self, parse: ParseResult | None) -> tuple[np.ndarray, float]:
         """(exemplar embedding (L,), alpha) of an accepted parse; ValueError otherwise."""

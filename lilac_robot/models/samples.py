@@ -93,12 +93,16 @@ def check_action_space(episodes: Sequence[Episode], action_space: str, where: st
         raise UserInputError(f"unknown action space {action_space!r}; choose one of: {', '.join(ACTION_DIMS)}")
     declared = {e.metadata.get("action_space") for e in episodes} - {None}
     if declared and declared != {action_space}:
-        raise UserInputError(f"{where} holds {', '.join(sorted(map(str, declared)))} actions, not {action_space}; pick the matching --action-space or another dataset")
+        raise UserInputError(
+            f"{where} holds {', '.join(sorted(map(str, declared)))} actions, not {action_space}; pick the matching --action-space or another dataset"
+        )
     total = 0.0
     for index, episode in enumerate(episodes):
         actions = np.asarray(episode.actions(cast(ActionSpace, action_space)), dtype=np.float64)
         if actions.ndim != 2 or actions.shape[1] != ACTION_DIMS[action_space]:
-            raise UserInputError(f"episode {index} of {where} has {action_space} actions of shape {actions.shape}; expected (T, {ACTION_DIMS[action_space]})")
+            raise UserInputError(
+                f"episode {index} of {where} has {action_space} actions of shape {actions.shape}; expected (T, {ACTION_DIMS[action_space]})"
+            )
         if not np.all(np.isfinite(actions)):
             raise UserInputError(f"episode {index} of {where} has NaN or infinite {action_space} actions; fix or regenerate the dataset")
         total += float(np.abs(actions).sum())
@@ -112,8 +116,16 @@ def kept_episodes(episodes: Sequence[Episode], need_language: bool) -> list[int]
     return [i for i, episode in enumerate(episodes) if not need_language or episode.utterances]
 
 
-def build_samples(episodes: Sequence[Episode], action_space: str, object_names: Sequence[str], need_language: bool, where: str = "the dataset",
-                  *, state_features: str, utterance_pairing: str = "episode") -> Samples:
+def build_samples(
+    episodes: Sequence[Episode],
+    action_space: str,
+    object_names: Sequence[str],
+    need_language: bool,
+    where: str = "the dataset",
+    *,
+    state_features: str,
+    utterance_pairing: str = "episode",
+) -> Samples:
     """Stack `episodes` into `Samples` (states as `features.episode_states(..., state_features)`);
     episodes without utterances are skipped when language is needed.
 
@@ -140,7 +152,13 @@ def build_samples(episodes: Sequence[Episode], action_space: str, object_names: 
                 intents.append(utterance.intent)
                 alphas.append(float(utterance.alpha))
             elif intents[utterance_rows[utterance.text]] != utterance.intent:
-                log.warning("utterance %r names both %s and %s; keeping %s", utterance.text, intents[utterance_rows[utterance.text]], utterance.intent, intents[utterance_rows[utterance.text]])
+                log.warning(
+                    "utterance %r names both %s and %s; keeping %s",
+                    utterance.text,
+                    intents[utterance_rows[utterance.text]],
+                    utterance.intent,
+                    intents[utterance_rows[utterance.text]],
+                )
             rows.append(utterance_rows[utterance.text])
         episode_states_array = episode_states(episode, object_names, state_features=state_features)
         if not np.all(np.isfinite(episode_states_array)):
@@ -157,7 +175,9 @@ def build_samples(episodes: Sequence[Episode], action_space: str, object_names: 
             rows_of_intent.setdefault(intent, []).append(row)
         per_episode = [np.array(sorted({r for row in rows for r in rows_of_intent[intents[row]]}), dtype=int) for rows in per_episode]
     if not states or sum(len(s) for s in states) == 0:
-        raise UserInputError(f"{where} has no steps to train on{' with utterances' if need_language else ''}; generate or import demonstrations first")
+        raise UserInputError(
+            f"{where} has no steps to train on{' with utterances' if need_language else ''}; generate or import demonstrations first"
+        )
     return Samples(
         states=np.concatenate(states),
         actions=np.concatenate(actions),

@@ -53,10 +53,16 @@ class TrainConfig:
     encoder: str = _setting(DEFAULT_ENCODER, "sentence encoder: the bundled default or a local sentence-transformers folder")
     gate: str = _setting("learned", "the run's default alpha gate at run time", GATE_NAMES)
     threads: int = _setting(1, "torch CPU threads")
-    state_features: str = _setting(DEFAULT_STATE_FEATURES, "how tracked objects enter the state: absolute positions, "
-                                   "offsets from the TCP, or those offsets log-compressed", STATE_FEATURES)
-    utterance_pairing: str = _setting("intent", "which utterances a step is trained with: every phrasing of its intent in the "
-                                      "dataset or its own episode's", UTTERANCE_PAIRINGS)
+    state_features: str = _setting(
+        DEFAULT_STATE_FEATURES,
+        "how tracked objects enter the state: absolute positions, offsets from the TCP, or those offsets log-compressed",
+        STATE_FEATURES,
+    )
+    utterance_pairing: str = _setting(
+        "intent",
+        "which utterances a step is trained with: every phrasing of its intent in the dataset or its own episode's",
+        UTTERANCE_PAIRINGS,
+    )
 
     def validate(self) -> None:
         """One sentence per bad setting."""
@@ -71,8 +77,11 @@ class TrainConfig:
                 raise UserInputError(f"--{name.replace('_', '-')} must be a whole number from 1 to {maximum}, got {value}")
         if not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
             raise UserInputError(f"--seed must be a whole number from 0 to {MAX_SEED}, got {self.seed}")
-        for name, value, low in (("learning-rate", self.learning_rate, "positive"), ("weight-decay", self.weight_decay, "non-negative"),
-                                 ("dart-sigma", self.dart_sigma, "non-negative")):
+        for name, value, low in (
+            ("learning-rate", self.learning_rate, "positive"),
+            ("weight-decay", self.weight_decay, "non-negative"),
+            ("dart-sigma", self.dart_sigma, "non-negative"),
+        ):
             if not math.isfinite(value) or value < 0 or (low == "positive" and value == 0):
                 raise UserInputError(f"--{name} must be a finite {low} number, got {value}")
         if not 0.0 <= self.val_fraction < 1.0:
@@ -80,5 +89,7 @@ class TrainConfig:
         from lilac_robot.language.encoder import resolve_encoder_path
 
         if not self.encoder.strip() or not Path(resolve_encoder_path(self.encoder)).is_dir():
-            raise UserInputError(f"--encoder {self.encoder!r} is neither the bundled {DEFAULT_ENCODER} nor a local sentence-transformers folder; "
-                                 "leave it out or give such a folder")
+            raise UserInputError(
+                f"--encoder {self.encoder!r} is neither the bundled {DEFAULT_ENCODER} nor a local sentence-transformers folder; "
+                "leave it out or give such a folder"
+            )

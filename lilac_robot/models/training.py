@@ -85,7 +85,15 @@ def displaced_object_features(features: torch.Tensor, delta: torch.Tensor, compr
 class Trainer:
     """Fits one model on `Samples`; `run()` returns the metrics written to metrics.json."""
 
-    def __init__(self, config: TrainConfig, samples: Samples, train_steps: np.ndarray, val_steps: np.ndarray, language: np.ndarray, normalization: Normalization) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        samples: Samples,
+        train_steps: np.ndarray,
+        val_steps: np.ndarray,
+        language: np.ndarray,
+        normalization: Normalization,
+    ) -> None:
         self.config = config
         self.samples = samples
         self.normalization = normalization
@@ -98,7 +106,9 @@ class Trainer:
         self.val = step_tensors(samples, normalization, val_steps) if len(val_steps) else None
         self.val_rows = self.samples.utterance_rows(val_steps, np.random.default_rng(config.seed + 2)) if len(val_steps) else None
         torch.manual_seed(config.seed)
-        self.model_config = ModelConfig(config.model, samples.states.shape[1], samples.actions.shape[1], language.shape[1], config.hidden_dim)
+        self.model_config = ModelConfig(
+            config.model, samples.states.shape[1], samples.actions.shape[1], language.shape[1], config.hidden_dim
+        )
         self.model = build_model(self.model_config)
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
         self.scheduler = self._schedule()
@@ -162,7 +172,15 @@ class Trainer:
         else:
             tensors, rows = self.train, self.samples.utterance_rows(self.train_steps, np.random.default_rng(self.config.seed + 3))
         row_tensor = torch.as_tensor(rows)
-        return HeldOut(tensors.states, self.language[row_tensor], self.alphas[row_tensor], tensors.actions, rows, self.normalization.action_scale, tensors.gripper)
+        return HeldOut(
+            tensors.states,
+            self.language[row_tensor],
+            self.alphas[row_tensor],
+            tensors.actions,
+            rows,
+            self.normalization.action_scale,
+            tensors.gripper,
+        )
 
     def run(self, run_dir: Path, progress: bool = True, curves: TrainingCurves | None = None) -> dict[str, Any]:
         """Train for the configured epochs, write the best weights and metrics.json into `run_dir`,
@@ -232,8 +250,10 @@ class Trainer:
     def _finite(self, value: float, what: str, epoch: int) -> float:
         """`value` if it is finite; otherwise training has diverged: one sentence, no run."""
         if not math.isfinite(value):
-            raise UserInputError(f"training diverged: {what} became {value} in epoch {epoch + 1}; lower --learning-rate "
-                                 f"(it is {self.config.learning_rate:g}) or check the data; no run was written")
+            raise UserInputError(
+                f"training diverged: {what} became {value} in epoch {epoch + 1}; lower --learning-rate "
+                f"(it is {self.config.learning_rate:g}) or check the data; no run was written"
+            )
         return value
 
     def quality(self) -> dict[str, float]:
@@ -244,8 +264,17 @@ class Trainer:
         return latent_quality(self.model, held_out, seed=self.config.seed)
 
 
-def train(episodes: Sequence[Episode], config: TrainConfig, out_dir: Path, *, dataset_name: str = "", progress: bool = True,
-          replace: bool = False, inputs: Iterable[Path] = (), tensorboard: bool = True) -> dict[str, Any]:
+def train(
+    episodes: Sequence[Episode],
+    config: TrainConfig,
+    out_dir: Path,
+    *,
+    dataset_name: str = "",
+    progress: bool = True,
+    replace: bool = False,
+    inputs: Iterable[Path] = (),
+    tensorboard: bool = True,
+) -> dict[str, Any]:
     """Train `config.model` on `episodes` and write a run directory at `out_dir`; return its metrics.
 
     Validates the settings and the output folder (not overlapping `inputs`, the dataset folders;
@@ -262,10 +291,21 @@ def train(episodes: Sequence[Episode], config: TrainConfig, out_dir: Path, *, da
         raise UserInputError(f"the episodes of {dataset_name or 'the dataset'} track different objects; train on one dataset at a time")
     rates = {float(e.control_rate_hz) for e in episodes}
     if len(rates) != 1:
-        raise UserInputError(f"the episodes of {dataset_name or 'the dataset'} have control rates {sorted(rates)} Hz; train on episodes of one rate")
-    samples = build_samples(episodes, config.action_space, object_names, need_language=config.model != "nolang", where=dataset_name or "the dataset",
-                            state_features=config.state_features, utterance_pairing=config.utterance_pairing)
-    train_episodes, val_episodes = split_episodes([episodes[i] for i in kept_episodes(episodes, need_language=config.model != "nolang")], config.val_fraction, config.seed)
+        raise UserInputError(
+            f"the episodes of {dataset_name or 'the dataset'} have control rates {sorted(rates)} Hz; train on episodes of one rate"
+        )
+    samples = build_samples(
+        episodes,
+        config.action_space,
+        object_names,
+        need_language=config.model != "nolang",
+        where=dataset_name or "the dataset",
+        state_features=config.state_features,
+        utterance_pairing=config.utterance_pairing,
+    )
+    train_episodes, val_episodes = split_episodes(
+        [episodes[i] for i in kept_episodes(episodes, need_language=config.model != "nolang")], config.val_fraction, config.seed
+    )
     train_steps = np.flatnonzero(np.isin(samples.episode_of_step, train_episodes))
     val_steps = np.flatnonzero(np.isin(samples.episode_of_step, val_episodes))
 

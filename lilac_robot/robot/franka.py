@@ -94,7 +94,12 @@ class FrankaRobot:
         Raises:
             UserInputError: bad arguments, or the robot cannot be reached (before anything moves).
         """
-        for name, value in (("control_rate_hz", control_rate_hz), ("gripper_speed_m_s", gripper_speed_m_s), ("grasp_force_n", grasp_force_n), ("connect_timeout_s", connect_timeout_s)):
+        for name, value in (
+            ("control_rate_hz", control_rate_hz),
+            ("gripper_speed_m_s", gripper_speed_m_s),
+            ("grasp_force_n", grasp_force_n),
+            ("connect_timeout_s", connect_timeout_s),
+        ):
             if not math.isfinite(value) or value <= 0:
                 raise UserInputError(f"{name} must be a positive number, got {value!r}; pass a positive value")
         if not 0 < relative_dynamics_factor <= 1:
@@ -175,13 +180,17 @@ class FrankaRobot:
 
         self._stop_motion()  # a joint motion cannot take over from a running velocity motion
         with self._robot_faults("moving home"):
-            self._robot.move(franky.JointMotion(self._home_joint_positions, relative_dynamics_factor=RESET_DYNAMICS_FACTOR), asynchronous=True)
+            self._robot.move(
+                franky.JointMotion(self._home_joint_positions, relative_dynamics_factor=RESET_DYNAMICS_FACTOR), asynchronous=True
+            )
             finished = self._robot.join_motion(timeout=MOTION_JOIN_TIMEOUT_S)
         if not finished:
             self._stop_motion()
             raise RobotFault(f"the Franka at {self.host} did not reach home within {MOTION_JOIN_TIMEOUT_S:.0f} s; it has been stopped")
         self._gripper_wanted_closed, self._gripper_closed = False, None  # open even if it was opened last
-        hand_timeout = RobotFault(f"the Franka hand at {self.host} did not open within {MOTION_JOIN_TIMEOUT_S:.0f} s; check the hand in Desk")
+        hand_timeout = RobotFault(
+            f"the Franka hand at {self.host} did not open within {MOTION_JOIN_TIMEOUT_S:.0f} s; check the hand in Desk"
+        )
         if not self._finish_gripper_command(MOTION_JOIN_TIMEOUT_S):
             raise hand_timeout
         self._issue_gripper_command()
@@ -217,8 +226,11 @@ class FrankaRobot:
         `HOLD_PERIODS` periods, then braking, as twists are); gripper 0 open, 1 closed."""
         import franky
 
-        motion = franky.JointVelocityMotion(np.asarray(joint_velocities, dtype=float).reshape(ARM_DOF), duration=franky.Duration(self._hold_ms),
-                                            relative_dynamics_factor=self._relative_dynamics_factor)
+        motion = franky.JointVelocityMotion(
+            np.asarray(joint_velocities, dtype=float).reshape(ARM_DOF),
+            duration=franky.Duration(self._hold_ms),
+            relative_dynamics_factor=self._relative_dynamics_factor,
+        )
         with self._robot_faults("moving"):
             self._robot.move(motion, asynchronous=True)
         self._command_gripper(gripper_closed(gripper))
@@ -284,7 +296,9 @@ class FrankaRobot:
             return
         with self._robot_faults("moving the gripper"):
             if closed:
-                self._gripper_future = self._gripper.grasp_async(0.0, self._gripper_speed_m_s, self._grasp_force_n, 0.005, self._gripper_max_width_m)
+                self._gripper_future = self._gripper.grasp_async(
+                    0.0, self._gripper_speed_m_s, self._grasp_force_n, 0.005, self._gripper_max_width_m
+                )
             else:
                 self._gripper_future = self._gripper.move_async(self._gripper_max_width_m, self._gripper_speed_m_s)
         self._gripper_closed = closed

@@ -81,7 +81,9 @@ class JointVelocityGuard:
         closing = closing_fraction(period_s)
         q_dot = requested * speed
         for q in configurations:
-            q_dot = np.clip(q_dot, closing * np.minimum(0.0, self._lower - q) / period_s, closing * np.maximum(0.0, self._upper - q) / period_s)
+            q_dot = np.clip(
+                q_dot, closing * np.minimum(0.0, self._lower - q) / period_s, closing * np.maximum(0.0, self._upper - q) / period_s
+            )
         joint_range_clipped = not np.array_equal(q_dot, requested * speed)
         jacobians = tcp_jacobian(configurations)
         twists = jacobians @ q_dot
@@ -109,11 +111,14 @@ class JointVelocityGuard:
     def _passes(self, tcp_poses: np.ndarray, wrist_frames: np.ndarray, twists: np.ndarray, factor: float, period_s: float) -> bool:
         """Whether the twists scaled by `factor` pass the workspace guard unchanged at every pose."""
         return all(
-            self._workspace.limit(tcp_poses[k : k + 1], wrist_frames[k : k + 1], factor * twists[k, :3], factor * twists[k, 3:], period_s) is None
+            self._workspace.limit(tcp_poses[k : k + 1], wrist_frames[k : k + 1], factor * twists[k, :3], factor * twists[k, 3:], period_s)
+            is None
             for k in range(tcp_poses.shape[0])
         )
 
-    def _workspace_factor(self, tcp_poses: np.ndarray, wrist_frames: np.ndarray, twists: np.ndarray, factor: float, period_s: float) -> float:
+    def _workspace_factor(
+        self, tcp_poses: np.ndarray, wrist_frames: np.ndarray, twists: np.ndarray, factor: float, period_s: float
+    ) -> float:
         """`factor`, or the largest fraction of it found by bisection that passes the workspace guard."""
         if factor == 0.0 or self._passes(tcp_poses, wrist_frames, twists, factor, period_s):
             return factor

@@ -75,7 +75,6 @@ from lilac_robot.robot.workspace_guard import WorkspaceGuard
 logger = logging.getLogger(__name__)
 
 
-
 @dataclass
 class SafetyCounters:
     """What the filter did since construction (for session logs)."""

@@ -43,7 +43,9 @@ def substeps_per_period(control_rate_hz: float) -> int:
         raise UserInputError(f"control rate must be in (0, {MAX_CONTROL_RATE_HZ:g}] Hz, got {control_rate_hz:g}")
     n = round(physics_rate / control_rate_hz)
     if abs(n * control_rate_hz - physics_rate) > 1e-6:
-        raise UserInputError(f"control rate {control_rate_hz:g} Hz does not divide the {physics_rate:g} Hz physics rate; use e.g. 10, 20, 25, 50 or 100")
+        raise UserInputError(
+            f"control rate {control_rate_hz:g} Hz does not divide the {physics_rate:g} Hz physics rate; use e.g. 10, 20, 25, 50 or 100"
+        )
     return n
 
 

@@ -188,7 +188,9 @@ def _step_box(limit: mink.Limit, configuration: mink.Configuration, period_s: fl
     indices = getattr(limit, "indices")  # the joint limits' indices; mink's base class declares none
     n = len(indices)
     projection = np.eye(nv)[indices]
-    if constraint.G.shape != (2 * n, nv) or not (np.array_equal(constraint.G[:n], projection) and np.array_equal(constraint.G[n:], -projection)):
+    if constraint.G.shape != (2 * n, nv) or not (
+        np.array_equal(constraint.G[:n], projection) and np.array_equal(constraint.G[n:], -projection)
+    ):
         raise ValueError(f"{type(limit).__name__} does not bound single joints as [P; -P]; it cannot be a box")
     upper[indices] = constraint.h[:n]
     lower[indices] = -constraint.h[n:]

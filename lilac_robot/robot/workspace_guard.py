@@ -58,7 +58,10 @@ class WorkspaceGuard:
     def _wrist_offsets(self, wrist_frames: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """(n, M, 3): every wrist hull point minus its pose's TCP position, m, base frame, from the
         wrist links' frames `wrist_frames` (n, L, 4, 4) and the TCP positions (n, 3)."""
-        placed = [frames[:, None, :3, 3] + points @ frames[:, :3, :3].transpose(0, 2, 1) for points, frames in zip(self._wrist_points, wrist_frames.transpose(1, 0, 2, 3))]
+        placed = [
+            frames[:, None, :3, 3] + points @ frames[:, :3, :3].transpose(0, 2, 1)
+            for points, frames in zip(self._wrist_points, wrist_frames.transpose(1, 0, 2, 3))
+        ]
         return np.concatenate(placed, axis=1) - positions[:, None, :]
 
     def _far_from_every_face(self, positions: np.ndarray, wrist_frames: np.ndarray, speed: float, turn_rad: float, period_s: float) -> bool:

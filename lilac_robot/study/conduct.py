@@ -91,7 +91,9 @@ def _episode(conductor: Conductor, participant: Participant, step: Step, name: s
     if not is_finished(log):
         outcome = (log.end or {}).get("outcome")
         if outcome == "error" or outcome is None:
-            raise StudyEpisodeFailed(f"the episode {name} of participant {participant.id} ended with an internal error (log {log_path}); run the command again to redo it")
+            raise StudyEpisodeFailed(
+                f"the episode {name} of participant {participant.id} ended with an internal error (log {log_path}); run the command again to redo it"
+            )
         raise KeyboardInterrupt
     return measure_episode(log)
 
@@ -155,7 +157,11 @@ def _questionnaire(conductor: Conductor, participant: Participant, step: Step) -
     })  # fmt: skip
 
 
-STEP_RUNNERS: dict[str, Callable[[Conductor, Participant, Step], None]] = {"practice": _practice, "trial": _trial, "questionnaire": _questionnaire}
+STEP_RUNNERS: dict[str, Callable[[Conductor, Participant, Step], None]] = {
+    "practice": _practice,
+    "trial": _trial,
+    "questionnaire": _questionnaire,
+}
 
 
 def conduct_participant(conductor: Conductor, participant: Participant, on_step: Callable[[Step], None] | None = None) -> int:

@@ -32,7 +32,12 @@ from lilac_robot.intents import TASK_IDS
 from lilac_robot.teleop.log import SessionLog
 
 UNFINISHED_OUTCOMES: Final[frozenset[str]] = frozenset({"interrupted", "error"})
-CAUSE_OF_OUTCOME: Final[dict[str, str]] = {"stopped": "gave-up", "finished": "stopped-by-proctor", "done": "timeout", "max-steps": "timeout"}
+CAUSE_OF_OUTCOME: Final[dict[str, str]] = {
+    "stopped": "gave-up",
+    "finished": "stopped-by-proctor",
+    "done": "timeout",
+    "max-steps": "timeout",
+}
 
 
 @dataclass(frozen=True)

@@ -144,7 +144,9 @@ class ConsoleConductor:
         self.stop_button.disabled = False
         self.end_practice_button.disabled = not self._practising
         try:
-            self._wait(self._episode_ended)  # not Thread.join: Ctrl-C inside a join marks the running episode's thread as ended (CPython 3.11)
+            self._wait(
+                self._episode_ended
+            )  # not Thread.join: Ctrl-C inside a join marks the running episode's thread as ended (CPython 3.11)
             outcome = self._outcomes[-1]
         finally:
             self.stop_button.disabled = True
@@ -190,4 +192,3 @@ class ConsoleConductor:
         """Tell the proctor the participant is done."""
         self.step_text.content = f"**Participant {self.participant.id} has finished the study.** Thank you."
         self.start_button.disabled = True
-

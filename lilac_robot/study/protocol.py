@@ -133,10 +133,14 @@ def _questionnaire(document: Mapping[str, Any], where: str) -> tuple[Item, ...]:
     names = table.get("items", list(DEFAULT_ITEMS))
     custom = table.get("custom", [])
     if not isinstance(names, list) or not isinstance(custom, list) or not all(isinstance(c, dict) for c in custom):
-        raise UserInputError(f"{where}: [questionnaire] items must be a list of item names and custom a list of [[questionnaire.custom]] tables")
+        raise UserInputError(
+            f"{where}: [questionnaire] items must be a list of item names and custom a list of [[questionnaire.custom]] tables"
+        )
     items = build_items(names, [custom_item(c, where) for c in custom], where)
     if not items:
-        raise UserInputError(f"{where}: the questionnaire has no items; list at least one in [questionnaire] items or [[questionnaire.custom]]")
+        raise UserInputError(
+            f"{where}: the questionnaire has no items; list at least one in [questionnaire] items or [[questionnaire.custom]]"
+        )
     return items
 
 

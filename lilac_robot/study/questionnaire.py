@@ -88,10 +88,14 @@ def custom_item(table: Mapping[str, Any], where: str) -> Item:
     """An item from a `[[questionnaire.custom]]` table; `UserInputError` naming the problem."""
     unknown = sorted(set(table) - {"key", "label", "prompt", "scale"})
     if unknown:
-        raise UserInputError(f"{where}: a [[questionnaire.custom]] item has the unknown key {unknown[0]!r}; it takes key, label, prompt and scale")
+        raise UserInputError(
+            f"{where}: a [[questionnaire.custom]] item has the unknown key {unknown[0]!r}; it takes key, label, prompt and scale"
+        )
     key, prompt, scale = table.get("key"), table.get("prompt"), table.get("scale", "likert7")
     if not isinstance(key, str) or not KEY_PATTERN.fullmatch(key):
-        raise UserInputError(f"{where}: a custom questionnaire key must be 1-32 lower-case letters, digits or '-' starting with a letter, got {key!r}")
+        raise UserInputError(
+            f"{where}: a custom questionnaire key must be 1-32 lower-case letters, digits or '-' starting with a letter, got {key!r}"
+        )
     if not isinstance(prompt, str) or not prompt.strip() or len(prompt) > 500:
         raise UserInputError(f"{where}: the custom questionnaire item {key!r} needs a prompt of 1-500 characters")
     if scale not in SCALES:
@@ -107,13 +111,17 @@ def build_items(names: Sequence[Any], custom: Sequence[Item], where: str) -> tup
     items: list[Item] = []
     for name in names:
         if name not in BUILTIN_ITEMS:
-            raise UserInputError(f"{where}: [questionnaire] items holds {name!r}; choose from {', '.join(BUILTIN_ITEMS)} (or add a [[questionnaire.custom]] item)")
+            raise UserInputError(
+                f"{where}: [questionnaire] items holds {name!r}; choose from {', '.join(BUILTIN_ITEMS)} (or add a [[questionnaire.custom]] item)"
+            )
         items.extend(BUILTIN_ITEMS[name])
     items.extend(custom)
     keys = [item.key for item in items]
     twice = sorted({key for key in keys if keys.count(key) > 1} | ({RAW_TLX} & set(keys)))
     if twice:
-        raise UserInputError(f"{where}: the questionnaire key {twice[0]!r} is used twice (or is the reserved score {RAW_TLX!r}); give every item its own key")
+        raise UserInputError(
+            f"{where}: the questionnaire key {twice[0]!r} is used twice (or is the reserved score {RAW_TLX!r}); give every item its own key"
+        )
     return tuple(items)
 
 

@@ -57,8 +57,10 @@ PARTICIPANT_ID: Final[re.Pattern[str]] = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0
 def require_participant_id(value: str) -> str:
     """A participant id (module docstring); `UserInputError` for anything that is not one."""
     if not PARTICIPANT_ID.fullmatch(value) or not any(c.isdigit() for c in value):
-        raise UserInputError(f"participant {value!r} is not an id: use 1-32 letters, digits, '-' or '_' with at least one digit "
-                             "(such as P07), never a name or an e-mail address")
+        raise UserInputError(
+            f"participant {value!r} is not an id: use 1-32 letters, digits, '-' or '_' with at least one digit "
+            "(such as P07), never a name or an e-mail address"
+        )
     return value
 
 
@@ -209,7 +211,9 @@ class StudyFolder:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(lock)
-            raise UserInputError(f"another lilac study is writing {path}; wait for it to finish (one participant at a time per folder)") from None
+            raise UserInputError(
+                f"another lilac study is writing {path}; wait for it to finish (one participant at a time per folder)"
+            ) from None
         study._lock = lock
         return study
 
@@ -235,7 +239,11 @@ class StudyFolder:
         for entry in sorted(folder.iterdir()) if folder.is_dir() else ():
             if (entry / PARTICIPANT_FILE).is_file():
                 record = read_json(entry / PARTICIPANT_FILE)
-                found.append(Participant(str(record["id"]), int(record["index"]), bool(record["simulated"]), record.get("profile"), entry, self.protocol))
+                found.append(
+                    Participant(
+                        str(record["id"]), int(record["index"]), bool(record["simulated"]), record.get("profile"), entry, self.protocol
+                    )
+                )
         return sorted(found, key=lambda p: p.index)
 
     def participant(self, participant_id: str) -> Participant | None:

@@ -53,7 +53,9 @@ def _tests_table(summary: dict[str, Any], measures: list[str], labels: dict[str,
         test = summary["tests"][measure]
         friedman = test["friedman"]
         first = [labels.get(measure, measure), str(test["n"])]
-        first += ["-", "-", "-"] if friedman is None else [f"{friedman['chi2']:.2f}", f"{friedman['p']:.3f}", f"{friedman['kendall_w']:.2f}"]
+        first += (
+            ["-", "-", "-"] if friedman is None else [f"{friedman['chi2']:.2f}", f"{friedman['p']:.3f}", f"{friedman['kendall_w']:.2f}"]
+        )
         for number, pair in enumerate(test["pairs"] or [None]):
             lead = first if number == 0 else ["", "", "", "", ""]
             tail = ["-"] * 5 if pair is None else [f"{pair['a']} vs {pair['b']}", f"{pair['statistic']:g}", f"{pair['p']:.3f}",
@@ -96,7 +98,15 @@ def render_report(study: StudyFolder, summary: dict[str, Any]) -> str:
         "(positive: the first condition of the pair is higher). See `lilac_robot/study/stats.py`.", "",
     ]  # fmt: skip
     lines += _tests_table(summary, list(TRIAL_MEASURES) + list(rated_items(protocol.questionnaire)), MEASURE_LABELS | items)
-    lines += ["", "## Figure", "", f"![Fig. 4]({FIGURE_FILE})", "", "Every trial: `trials.csv`; every answer: `answers.csv`; numbers: `stats.json`.", ""]
+    lines += [
+        "",
+        "## Figure",
+        "",
+        f"![Fig. 4]({FIGURE_FILE})",
+        "",
+        "Every trial: `trials.csv`; every answer: `answers.csv`; numbers: `stats.json`.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -114,6 +124,13 @@ def write_report(study: StudyFolder, out: Path) -> dict[str, Any]:
         write_json_atomic(staging / "stats.json", summary)
         write_text_atomic(staging / "trials.csv", _csv(trial_rows(study), TRIAL_COLUMNS))
         write_text_atomic(staging / "answers.csv", _csv(answer_rows(study), ANSWER_COLUMNS))
-        plot_study(staging / FIGURE_FILE, study.protocol.conditions, study.protocol.questionnaire, summary["values"], study.protocol.name, study.simulated)
+        plot_study(
+            staging / FIGURE_FILE,
+            study.protocol.conditions,
+            study.protocol.questionnaire,
+            summary["values"],
+            study.protocol.name,
+            study.simulated,
+        )
         write_text_atomic(staging / "report.md", render_report(study, summary))
     return summary

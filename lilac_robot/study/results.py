@@ -106,6 +106,7 @@ def summarise(study: StudyFolder) -> dict[str, Any]:
     questionnaire_keys = rated_items(study.protocol.questionnaire)
     per_condition: dict[str, Any] = {}
     for condition in conditions:
+
         def described(measure: str) -> dict[str, Any]:
             return _describe([by[condition] for by in values[measure].values() if condition in by])
 

@@ -103,6 +103,10 @@ def participant_schedule(protocol: StudyProtocol, participant_index: int) -> tup
         for task in tasks:
             for scene in protocol.scenes:
                 for number in range(1, protocol.trials_per_condition + 1):
-                    steps.append(Step("trial", position, condition, task, scene, number, trial_seed(protocol, participant_index, task, scene, number)))
+                    steps.append(
+                        Step(
+                            "trial", position, condition, task, scene, number, trial_seed(protocol, participant_index, task, scene, number)
+                        )
+                    )
         steps.append(Step("questionnaire", position, condition, tasks[0], protocol.scenes[0]))
     return tuple(steps)

@@ -163,7 +163,9 @@ class SimulatedConductor:
             log.close()
 
 
-def simulate_study(study: StudyFolder, conductor: SimulatedConductor, participants: int, on_step: Callable[[Step], None] | None = None) -> None:
+def simulate_study(
+    study: StudyFolder, conductor: SimulatedConductor, participants: int, on_step: Callable[[Step], None] | None = None
+) -> None:
     """Enrol simulated participants sim-01 .. sim-<participants> (those not yet enrolled) and run every
     unfinished step of each, in order."""
     from lilac_robot.users.profiles import profile_for_episode

@@ -117,7 +117,10 @@ def holm(p_values: Sequence[float]) -> list[float]:
 def pairwise(conditions: Sequence[str], values: np.ndarray) -> list[PairResult]:
     """Wilcoxon signed-rank tests of every pair of columns of the (n, k) `values`, Holm-corrected."""
     values = np.asarray(values, dtype=float)
-    pairs = [wilcoxon_pair(conditions[i], conditions[j], values[:, i], values[:, j]) for i, j in itertools.combinations(range(len(conditions)), 2)]
+    pairs = [
+        wilcoxon_pair(conditions[i], conditions[j], values[:, i], values[:, j])
+        for i, j in itertools.combinations(range(len(conditions)), 2)
+    ]
     adjusted = holm([pair.p for pair in pairs])
     return [PairResult(**(pair.to_json() | {"p_holm": p})) for pair, p in zip(pairs, adjusted)]
 

@@ -1,10 +1,10 @@
 # Exercised by tests/test_study_simulated.py
 """`lilac study status`: who has finished and what is left, from the records alone.
 
-    participants_done     ids of participants with every step recorded
-    in_progress           {id: {"next": the first unrecorded step, "trials_left": scored trials without a record}}
-    trials_left           trials left of the enrolled participants plus every trial of the participants
-                          the protocol plans but nobody has enrolled yet
+participants_done     ids of participants with every step recorded
+in_progress           {id: {"next": the first unrecorded step, "trials_left": scored trials without a record}}
+trials_left           trials left of the enrolled participants plus every trial of the participants
+                      the protocol plans but nobody has enrolled yet
 """
 
 from __future__ import annotations

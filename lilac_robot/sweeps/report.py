@@ -29,13 +29,22 @@ def _number(value: float | None, digits: int) -> str:
 
 def _markdown(spec: SweepSpec, rows: Sequence[dict[str, Any]]) -> str:
     header = [*AXES, "success", "95% CI", "time s", "corrections", "input jerk", "pipeline s"]
-    lines = [f"# Sweep: {len(rows)} grid points over {', '.join(spec.tasks)}, {spec.episodes} episodes per task and cell", "",
-             "| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines = [
+        f"# Sweep: {len(rows)} grid points over {', '.join(spec.tasks)}, {spec.episodes} episodes per task and cell",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + " --- |" * len(header),
+    ]
     for row in rows:
         low, high = row["success_ci"]
-        values = [str(row[axis]) for axis in AXES] + [f"{row['success_rate']:.2f}", f"{low:.2f}-{high:.2f}", _number(row["time_s"], 1),
-                                                      _number(row["corrections"], 2), _number(row["input_jerk"], 1),
-                                                      _number(row.get("pipeline_s"), 0)]
+        values = [str(row[axis]) for axis in AXES] + [
+            f"{row['success_rate']:.2f}",
+            f"{low:.2f}-{high:.2f}",
+            _number(row["time_s"], 1),
+            _number(row["corrections"], 2),
+            _number(row["input_jerk"], 1),
+            _number(row.get("pipeline_s"), 0),
+        ]
         lines.append("| " + " | ".join(values) + " |")
     plots = [f"![success against {axis}](sweep_{axis}.png)" for axis in spec.swept_axes()]
     return "\n".join(lines + ([""] + plots if plots else [])) + "\n"

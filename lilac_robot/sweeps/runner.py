@@ -57,8 +57,16 @@ def _fresh(target: Path) -> Path:
 class SweepRunner:
     """Runs one SPEC in one output folder; `log(line)` reports progress."""
 
-    def __init__(self, spec: SweepSpec, spec_text: str, out: Path, executor: str = "local", workers: int = 2,
-                 address: str | None = None, log: Callable[[str], None] = print) -> None:
+    def __init__(
+        self,
+        spec: SweepSpec,
+        spec_text: str,
+        out: Path,
+        executor: str = "local",
+        workers: int = 2,
+        address: str | None = None,
+        log: Callable[[str], None] = print,
+    ) -> None:
         self.spec, self.spec_text, self.out = spec, spec_text, Path(out)
         self.executor, self.workers, self.address, self.log = executor, workers, address, log
         self._lock: int | None = None
@@ -174,16 +182,29 @@ class SweepRunner:
         if marker.is_file():
             return json.loads(marker.read_text(encoding="utf-8"))
         target.parent.mkdir(parents=True, exist_ok=True)
-        config = EvaluationConfig(methods=(cell.method,), tasks=self.spec.tasks, conditions=(cell.condition,), users=cell.users,
-                                  episodes=self.spec.episodes, run_dirs={cell.method: run} if run else {}, workers=self.workers,
-                                  seed=self.spec.eval_seed, executor=self.executor, address=None)
+        config = EvaluationConfig(
+            methods=(cell.method,),
+            tasks=self.spec.tasks,
+            conditions=(cell.condition,),
+            users=cell.users,
+            episodes=self.spec.episodes,
+            run_dirs={cell.method: run} if run else {},
+            workers=self.workers,
+            seed=self.spec.eval_seed,
+            executor=self.executor,
+            address=None,
+        )
         started = time.perf_counter()
         with atomic_directory(target, CELL_KIND, inputs=[run] if run else ()) as staging:
             results = run_evaluation(config, staging / "eval", progress=False)
             summary = results["conditions"][cell.condition]["methods"][cell.method]
-            record = {"cell": cell.key, **asdict(cell), "run": str(run.relative_to(self.out)) if run else None,
-                      "wall_time_s": round(time.perf_counter() - started, 1),
-                      **{k: summary[k] for k in ("success_rate", "success_ci", "time_s", "corrections", "mode_switches", "input_jerk")}}
+            record = {
+                "cell": cell.key,
+                **asdict(cell),
+                "run": str(run.relative_to(self.out)) if run else None,
+                "wall_time_s": round(time.perf_counter() - started, 1),
+                **{k: summary[k] for k in ("success_rate", "success_ci", "time_s", "corrections", "mode_switches", "input_jerk")},
+            }
             write_json_atomic(staging / CELL_MARKER, record)
         return record
 
@@ -229,9 +250,15 @@ class SweepRunner:
             for number, cell in enumerate(cells, start=1):
                 was_done = (self.out / "cells" / cell.key / CELL_MARKER).is_file()
                 records[cell.key] = self.cell(cell)
-                self.log(f"cell {number}/{len(cells)} {cell.key}: success {records[cell.key]['success_rate']:.2f}"
-                         + (" (finished before, reused)" if was_done else ""))
-        rows = [point | {"cell": SweepSpec.cell_of(point).key} | {k: records[SweepSpec.cell_of(point).key][k]
-                for k in ("success_rate", "success_ci", "time_s", "corrections", "input_jerk")}
-                | {"pipeline_s": self.pipeline_seconds(SweepSpec.cell_of(point))} for point in points]
+                self.log(
+                    f"cell {number}/{len(cells)} {cell.key}: success {records[cell.key]['success_rate']:.2f}"
+                    + (" (finished before, reused)" if was_done else "")
+                )
+        rows = [
+            point
+            | {"cell": SweepSpec.cell_of(point).key}
+            | {k: records[SweepSpec.cell_of(point).key][k] for k in ("success_rate", "success_ci", "time_s", "corrections", "input_jerk")}
+            | {"pipeline_s": self.pipeline_seconds(SweepSpec.cell_of(point))}
+            for point in points
+        ]
         return write_report(self.out, self.spec, rows)

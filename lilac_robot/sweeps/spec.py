@@ -47,8 +47,14 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 AXES: Final[tuple[str, ...]] = ("demos_per_task", "aggregation_rounds", "seeds", "methods", "conditions", "users")
-AXIS_DEFAULTS: Final[dict[str, list]] = {"demos_per_task": [10], "aggregation_rounds": [0], "seeds": [0], "methods": ["lilac"],
-                                          "conditions": ["nominal"], "users": ["oracle"]}
+AXIS_DEFAULTS: Final[dict[str, list]] = {
+    "demos_per_task": [10],
+    "aggregation_rounds": [0],
+    "seeds": [0],
+    "methods": ["lilac"],
+    "conditions": ["nominal"],
+    "users": ["oracle"],
+}
 GENERATE_KEYS: Final[tuple[str, ...]] = ("corrections_per_intent", "utterances_per_episode", "perturb", "max_attempts")
 AGGREGATE_KEYS: Final[tuple[str, ...]] = ("rollouts_per_task", "users", "condition")
 
@@ -100,9 +106,14 @@ class SweepSpec:
     def cell_of(point: Mapping[str, Any]) -> Cell:
         """The effective cell a grid point runs."""
         uses_data = point["methods"] in MODEL_METHODS
-        return Cell(point["methods"], point["conditions"], point["users"],
-                    point["demos_per_task"] if uses_data else None, point["aggregation_rounds"] if uses_data else None,
-                    point["seeds"] if uses_data else None)
+        return Cell(
+            point["methods"],
+            point["conditions"],
+            point["users"],
+            point["demos_per_task"] if uses_data else None,
+            point["aggregation_rounds"] if uses_data else None,
+            point["seeds"] if uses_data else None,
+        )
 
 
 def _table(document: Mapping[str, Any], name: str, allowed: tuple[str, ...], where: Path) -> dict[str, Any]:
@@ -145,13 +156,15 @@ def parse_spec(text: str, where: Path) -> SweepSpec:
         raise UserInputError(f"{where} is not valid TOML ({error}); see docs/cli.md for the sweep SPEC format") from None
     unknown = sorted(set(document) - {"sweep", "grid", "generate", "train", "aggregate"})
     if unknown:
-        raise UserInputError(f"{where} has the unknown table [{unknown[0]}]; a SPEC has [sweep], [grid], [generate], [train] and [aggregate]")
+        raise UserInputError(
+            f"{where} has the unknown table [{unknown[0]}]; a SPEC has [sweep], [grid], [generate], [train] and [aggregate]"
+        )
     sweep = _table(document, "sweep", ("tasks", "episodes", "eval_seed"), where)
     tasks = sweep.get("tasks", "all")
     if tasks == "all":
         tasks = list(TASK_IDS)
     if not isinstance(tasks, list) or not tasks or any(t not in TASK_IDS for t in tasks):
-        raise UserInputError(f"{where}: [sweep] tasks must be \"all\" or a list of task ids from {', '.join(TASK_IDS)}")
+        raise UserInputError(f'{where}: [sweep] tasks must be "all" or a list of task ids from {", ".join(TASK_IDS)}')
     episodes, eval_seed = sweep.get("episodes", 10), sweep.get("eval_seed", 0)
     if not isinstance(episodes, int) or episodes < 1 or not isinstance(eval_seed, int) or eval_seed < 0:
         raise UserInputError(f"{where}: [sweep] episodes must be a whole number of at least 1 and eval_seed one of at least 0")
@@ -163,7 +176,7 @@ def parse_spec(text: str, where: Path) -> SweepSpec:
     aggregate = _table(document, "aggregate", AGGREGATE_KEYS, where)
     if "users" in aggregate:
         if not isinstance(aggregate["users"], list):
-            raise UserInputError(f"{where}: [aggregate] users must be a list of user groups, e.g. [\"oracle\", \"population\"]")
+            raise UserInputError(f'{where}: [aggregate] users must be a list of user groups, e.g. ["oracle", "population"]')
         aggregate["users"] = tuple(aggregate["users"])
     counts = {"corrections_per_intent": 0, "utterances_per_episode": 1, "max_attempts": 1}
     for key, least in counts.items():

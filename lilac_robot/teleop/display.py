@@ -115,7 +115,16 @@ def status_lines(status: ControllerStatus, space: ControlSpace | None) -> list[t
         rows.append(("alpha", f"{status.alpha:g}"))
     if status.mode is not None:
         rows.append(("mode", status.mode))
-    rows.append(("stick", "red: right, green: up" if space is not None else "policy acts on its own" if status.controller == "imitation" else "no control space yet"))
+    rows.append(
+        (
+            "stick",
+            "red: right, green: up"
+            if space is not None
+            else "policy acts on its own"
+            if status.controller == "imitation"
+            else "no control space yet",
+        )
+    )
     if status.message:
         rows.append(("note", status.message))
     return rows

@@ -80,4 +80,6 @@ def rollout(robot: SimRobot, task_id: str, seed: int, frame_callback: Callable[[
 
 
 def _result(task_id: str, seed: int, status: TaskStatus, steps: int, observation: Observation) -> RolloutResult:
-    return RolloutResult(task_id, seed, status.success, status.failure_cause or (None if status.success else "incomplete"), steps, observation.time_s)
+    return RolloutResult(
+        task_id, seed, status.success, status.failure_cause or (None if status.success else "incomplete"), steps, observation.time_s
+    )

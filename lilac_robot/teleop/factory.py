@@ -18,7 +18,6 @@ from lilac_robot.robot.safety import SafetyFilter
 from lilac_robot.robot.safety_limits import SafetyLimits
 
 
-
 def require_controller(name: str) -> str:
     """A known controller name."""
     if name not in METHODS:
@@ -35,7 +34,9 @@ def resolve_run(run_dir: Path | None, controller: str) -> Path:
         return run_dir
     if (run_dir / controller / "config.json").is_file():
         return run_dir / controller
-    raise UserInputError(f"{run_dir} has no {controller} model (no config.json there or in {run_dir / controller}); train one with lilac train --model {controller}")
+    raise UserInputError(
+        f"{run_dir} has no {controller} model (no config.json there or in {run_dir / controller}); train one with lilac train --model {controller}"
+    )
 
 
 def build_controller(

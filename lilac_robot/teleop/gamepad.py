@@ -71,7 +71,9 @@ class GamepadMapping:
 
 
 PRESETS: dict[str, GamepadMapping] = {
-    "xbox": GamepadMapping(buttons={"gripper_toggle": 0, "end_correction": 1, "new_correction": 2, "cycle_mode": 3, "takeover": 4, "stop": 7}),
+    "xbox": GamepadMapping(
+        buttons={"gripper_toggle": 0, "end_correction": 1, "new_correction": 2, "cycle_mode": 3, "takeover": 4, "stop": 7}
+    ),
     "f310-directinput": GamepadMapping(
         axis_y=1, buttons={"gripper_toggle": 1, "end_correction": 2, "new_correction": 0, "cycle_mode": 3, "takeover": 4, "stop": 9}
     ),
@@ -141,7 +143,9 @@ class Gamepad:
         self.mapping = load_mapping(mapping_path, self.name)
         needed = max([self.mapping.axis_x, self.mapping.axis_y])
         if needed >= self._joystick.get_numaxes():
-            raise UserInputError(f"the gamepad {self.name!r} has {self._joystick.get_numaxes()} axes, the mapping uses axis {needed}; fix the mapping file")
+            raise UserInputError(
+                f"the gamepad {self.name!r} has {self._joystick.get_numaxes()} axes, the mapping uses axis {needed}; fix the mapping file"
+            )
         self._instance_id = self._joystick.get_instance_id()
         self._closed = False
 

@@ -104,7 +104,9 @@ class LiveSession:
                 o.controller, o.run, limits=limits, linear_speed_mps=o.linear_speed_mps, angular_speed_radps=o.angular_speed_radps
             )
             if o.takeover:
-                takeover = build_controller("endeff", None, limits=limits, linear_speed_mps=o.linear_speed_mps, angular_speed_radps=o.angular_speed_radps)
+                takeover = build_controller(
+                    "endeff", None, limits=limits, linear_speed_mps=o.linear_speed_mps, angular_speed_radps=o.angular_speed_radps
+                )
                 controller = TakeoverController(controller, takeover)
             device = build_device(o.input_device, o.gamepad_config)
             stack.callback(device.close)

@@ -188,4 +188,3 @@ def read_session_log(path: Path) -> SessionLog:
     ends = [r for r in records[1:] if r.get("type") == "end"]
     events = [r for r in records[1:] if r.get("type") not in ("step", "end")]
     return SessionLog(header=records[0], steps=steps, end=ends[-1] if ends else None, torn_tail=torn_tail, events=events)
-

@@ -39,7 +39,9 @@ class EpisodeRecorder:
         self.steps.append(info)
         self.intervened.append(self._taking_over and not info.user_input.takeover)
 
-    def episode(self, utterance: str, intent: str, control_rate_hz: float, seed: int | None, metadata: dict[str, object] | None = None) -> Episode:
+    def episode(
+        self, utterance: str, intent: str, control_rate_hz: float, seed: int | None, metadata: dict[str, object] | None = None
+    ) -> Episode:
         """The recorded steps as a teleoperation `Episode` (raises ValueError with no steps).
 
         The simulation reports every tracked object, so `episode_from_observations` never lacks one.
@@ -63,8 +65,9 @@ class EpisodeRecorder:
             episode.intervention = np.array(self.intervened + [False], dtype=bool)
         return episode
 
-    def takeover_episode(self, utterance: str, intent: str, control_rate_hz: float, seed: int | None,
-                         metadata: dict[str, object] | None = None) -> Episode | None:
+    def takeover_episode(
+        self, utterance: str, intent: str, control_rate_hz: float, seed: int | None, metadata: dict[str, object] | None = None
+    ) -> Episode | None:
         """The session labelled by its takeovers (module docstring), or None if the person never took over."""
         if not any(self.intervened):
             return None

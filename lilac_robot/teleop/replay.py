@@ -65,7 +65,9 @@ def session_speeds(header: dict) -> dict[str, float]:
     for key in ("linear_speed_mps", "angular_speed_radps"):
         value = header.get(key)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise UserInputError(f"the session log's header has {key} {value!r}, not a finite number; pass a log lilac teleop or lilac record wrote")
+            raise UserInputError(
+                f"the session log's header has {key} {value!r}, not a finite number; pass a log lilac teleop or lilac record wrote"
+            )
         speeds[key] = float(value)
     return speeds
 
@@ -89,7 +91,9 @@ def replay_session(log: SessionLog, run_dir: Path | None = None) -> ReplayReport
     source = _IndexChangingInput(log, controller)
     if header.get("takeover"):
         controller = TakeoverController(controller, build_controller("endeff", None, limits=limits, **speeds))
-    robot, _ = build_sim_robot(header.get("task"), int(header["seed"]), float(header["control_rate_hz"]), limits, header.get("condition", "nominal"))
+    robot, _ = build_sim_robot(
+        header.get("task"), int(header["seed"]), float(header["control_rate_hz"]), limits, header.get("condition", "nominal")
+    )
     replayed: dict[int, dict] = {}
 
     def record(info: StepInfo) -> None:
@@ -131,7 +135,9 @@ class _IndexChangingInput(ScriptedInput):
         start = log.header.get("index_version")
         self._runtime = language_runtime(controller)
         if (changes or start) and self._runtime is None:
-            raise UserInputError(f"the log changes the exemplar index, but its {log.header.get('controller')} controller has none; pass a log of a language controller")
+            raise UserInputError(
+                f"the log changes the exemplar index, but its {log.header.get('controller')} controller has none; pass a log of a language controller"
+            )
         self._changes = ([(0, int(start))] if start is not None else []) + changes
         self._step = 0
 

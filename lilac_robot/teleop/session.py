@@ -112,7 +112,18 @@ def run_session(
                 break
             t_input = time.perf_counter()
             if user_input.stop:
-                _log_step(log, step, observation, user_input, None, controller, space, robot, observation, (t_start, t_input, t_input, t_input, t_input))
+                _log_step(
+                    log,
+                    step,
+                    observation,
+                    user_input,
+                    None,
+                    controller,
+                    space,
+                    robot,
+                    observation,
+                    (t_start, t_input, t_input, t_input, t_input),
+                )
                 outcome, reason = "stopped", "the stop button was pressed"
                 step += 1
                 break
@@ -125,7 +136,18 @@ def run_session(
             t_robot = time.perf_counter()
             next_observation = robot.observe()
             t_observe = time.perf_counter()
-            _log_step(log, step, observation, user_input, command, controller, space, robot, next_observation, (t_start, t_input, t_control, t_robot, t_observe))
+            _log_step(
+                log,
+                step,
+                observation,
+                user_input,
+                command,
+                controller,
+                space,
+                robot,
+                next_observation,
+                (t_start, t_input, t_control, t_robot, t_observe),
+            )
             if on_step is not None:
                 on_step(StepInfo(step, observation, user_input, command, next_observation))
             observation = next_observation

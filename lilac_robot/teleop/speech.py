@@ -244,9 +244,13 @@ def check_speech_model_folder(path: Path) -> Path:
     """The folder of a faster-whisper (CTranslate2) model with its packages installed, or `UserInputError`."""
     path = Path(path)
     if not path.is_dir():
-        raise UserInputError(f"--speech-model {path} is not a folder; point it at a local faster-whisper model folder (one holding model.bin)")
+        raise UserInputError(
+            f"--speech-model {path} is not a folder; point it at a local faster-whisper model folder (one holding model.bin)"
+        )
     if not (path / "model.bin").is_file():
-        raise UserInputError(f"--speech-model {path} holds no model.bin; point it at a faster-whisper (CTranslate2) model folder such as a downloaded faster-whisper-small")
+        raise UserInputError(
+            f"--speech-model {path} holds no model.bin; point it at a faster-whisper (CTranslate2) model folder such as a downloaded faster-whisper-small"
+        )
     for package, name in (("faster_whisper", "faster-whisper"), ("sounddevice", "sounddevice")):
         if importlib.util.find_spec(package) is None:
             raise UserInputError(f"speech input needs the {name} package, which is not installed; {SPEECH_EXTRA_HINT}")
@@ -261,7 +265,9 @@ def load_whisper(path: Path) -> WhisperTranscriber:
     try:
         model = WhisperModel(str(path), device="cpu", compute_type="int8", local_files_only=True)
     except Exception as error:  # ctranslate2 raises RuntimeError/ValueError/OSError for unreadable models
-        raise UserInputError(f"could not load the faster-whisper model in {path} ({type(error).__name__}: {error}); check the folder is a complete model") from None
+        raise UserInputError(
+            f"could not load the faster-whisper model in {path} ({type(error).__name__}: {error}); check the folder is a complete model"
+        ) from None
     return WhisperTranscriber(model)
 
 
@@ -274,7 +280,9 @@ class Microphone:
         except ImportError:
             raise UserInputError(f"speech input needs the sounddevice package, which is not installed; {SPEECH_EXTRA_HINT}") from None
         except OSError:
-            raise UserInputError("speech input needs the PortAudio library, which is missing; install it (e.g. apt-get install libportaudio2)") from None
+            raise UserInputError(
+                "speech input needs the PortAudio library, which is missing; install it (e.g. apt-get install libportaudio2)"
+            ) from None
         try:
             sounddevice.query_devices(kind="input")
             self._stream = sounddevice.InputStream(

@@ -41,7 +41,12 @@ class SessionViewer:
             add_control_space_arrows(self._handle.user_scn, space, tcp_position_base)
             rows = status_lines(status, space)
             self._handle.set_texts(
-                (mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, "\n".join(r[0] for r in rows), "\n".join(r[1] for r in rows))
+                (
+                    mujoco.mjtFontScale.mjFONTSCALE_150,
+                    mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                    "\n".join(r[0] for r in rows),
+                    "\n".join(r[1] for r in rows),
+                )
             )
         self._handle.sync()
 

@@ -182,7 +182,9 @@ class SimulatedUser:
 
     def _speak_instruction(self, t: float, description: str) -> str:
         """Say the task (the ambiguous pool only for the very first utterance) and start judging it."""
-        pool = self.vocabulary.ambiguous[self.task] if self.ambiguous and self._instruction is None else self.vocabulary.phrasings[self.task]
+        pool = (
+            self.vocabulary.ambiguous[self.task] if self.ambiguous and self._instruction is None else self.vocabulary.phrasings[self.task]
+        )
         self._instruction = self._another_phrasing(pool, self._instruction)
         self._since_spoken_s = 0.0
         self._start_judging()
@@ -255,8 +257,13 @@ class SimulatedUser:
         self._z = z
         if self.profile.input_noise_std > 0:
             z = z + self.rng.normal(0.0, self.profile.input_noise_std, size=2)
-        return UserInput(z=np.clip(z, -1.0, 1.0), gripper_toggle=gripper_toggle, end_correction=end_correction,
-                         cycle_mode=cycle_mode, utterance=utterance)
+        return UserInput(
+            z=np.clip(z, -1.0, 1.0),
+            gripper_toggle=gripper_toggle,
+            end_correction=end_correction,
+            cycle_mode=cycle_mode,
+            utterance=utterance,
+        )
 
     def _start_judging(self) -> None:
         self._judging_s = 0.0
@@ -391,4 +398,3 @@ class SimulatedUser:
         self.mode_switches += 1
         self._note(t, "switched the end-effector mode")
         return True
-

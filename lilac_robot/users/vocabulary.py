@@ -45,7 +45,9 @@ def _phrase_list(value: object, where: str, source: Path) -> tuple[str, ...]:
     for text in value:
         why = _why_no_request(text)
         if why is not None:
-            raise UserInputError(f"{source}: the phrasing {text!r} of {where} is no request a simulated user may say ({why}); fix the vocabulary file")
+            raise UserInputError(
+                f"{source}: the phrasing {text!r} of {where} is no request a simulated user may say ({why}); fix the vocabulary file"
+            )
     return tuple(text.strip() for text in value)
 
 
@@ -76,7 +78,9 @@ def load_vocabulary(path: Path | None = None) -> Vocabulary:
     if not isinstance(raw, dict):
         raise UserInputError(f"vocabulary file {source} must hold a JSON object mapping intent ids to lists of phrasings")
     if STOP_INTENT in raw:
-        raise UserInputError(f"{source}: {STOP_INTENT!r} is not an intent a simulated user speaks from a vocabulary (a stop is decided by its rules); remove it")
+        raise UserInputError(
+            f"{source}: {STOP_INTENT!r} is not an intent a simulated user speaks from a vocabulary (a stop is decided by its rules); remove it"
+        )
     unknown = [key for key in raw if key not in INTENT_IDS and key != AMBIGUOUS_KEY]
     if unknown:
         raise UserInputError(f"{source}: unknown intent id {unknown[0]!r}; valid keys are {', '.join(INTENT_IDS)} and {AMBIGUOUS_KEY!r}")

@@ -103,7 +103,12 @@ class Layout:
 PARKED_Z_M: Final[float] = -0.75
 """The floor's top, m: where a twin layout parks the objects its task does not involve."""
 PARKING_SPOTS_M: Final[dict[str, tuple[float, float]]] = {
-    "banana": (-0.5, -0.6), "basket": (-0.5, -0.3), "pedestal": (-0.5, 0.0), "cup": (-0.5, 0.2), "mug": (-0.5, 0.4), "tray": (-0.9, 0.0),
+    "banana": (-0.5, -0.6),
+    "basket": (-0.5, -0.3),
+    "pedestal": (-0.5, 0.0),
+    "cup": (-0.5, 0.2),
+    "mug": (-0.5, 0.4),
+    "tray": (-0.9, 0.0),
 }
 """Footprint centres (x, y), m, on the floor behind the table (which ends 0.15 m behind the base)."""
 

@@ -160,14 +160,28 @@ class _GeomAdder:
     object weighs what the table says and its inertia follows its shape.
     """
 
-    def __init__(self, body: mujoco.MjsBody, rgba: tuple[float, float, float, float], contype: int = SCENE_CONTYPE, conaffinity: int = SCENE_CONAFFINITY):
+    def __init__(
+        self,
+        body: mujoco.MjsBody,
+        rgba: tuple[float, float, float, float],
+        contype: int = SCENE_CONTYPE,
+        conaffinity: int = SCENE_CONAFFINITY,
+    ):
         self.body = body
         self.rgba = rgba
         self.contype = contype
         self.conaffinity = conaffinity
         self._geoms: list[tuple[mujoco.MjsGeom, float]] = []
 
-    def add(self, geom_type: mujoco.mjtGeom, size: tuple[float, ...], pos: tuple[float, float, float], quat: np.ndarray | None = None, rgba: tuple[float, float, float, float] | None = None, name: str = "") -> mujoco.MjsGeom:
+    def add(
+        self,
+        geom_type: mujoco.mjtGeom,
+        size: tuple[float, ...],
+        pos: tuple[float, float, float],
+        quat: np.ndarray | None = None,
+        rgba: tuple[float, float, float, float] | None = None,
+        name: str = "",
+    ) -> mujoco.MjsGeom:
         geom = self.body.add_geom()
         if name:
             geom.name = name

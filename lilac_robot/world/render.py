@@ -58,7 +58,9 @@ def write_mp4(frames: list[np.ndarray], path: Path, fps: int = VIDEO_FPS) -> Non
     height, width = frames[0].shape[:2]
     with atomic_path(Path(path)) as tmp:
         # The temporary name ends in .tmp, so the container format is named explicitly.
-        writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=fps, codec="libx264", macro_block_size=8, output_params=["-f", "mp4"])
+        writer = imageio_ffmpeg.write_frames(
+            str(tmp), (width, height), fps=fps, codec="libx264", macro_block_size=8, output_params=["-f", "mp4"]
+        )
         writer.send(None)
         try:
             for frame in frames:

@@ -12,7 +12,6 @@ lag, and a whole control period is one `mj_step` call. The gripper is the MJCF's
 ctrl 0 (closed) .. 255 (open, 0.04 m per finger).
 """
 
-
 from __future__ import annotations
 
 import math
@@ -150,7 +149,9 @@ class World:
                 self.data.mocap_pos[mocap] = STAND_PARKED_POS_M
             model.geom_size[geom] = size
             model.geom_rbound[geom] = float(np.linalg.norm(size))
-            model.geom_aabb[geom] = model.bvh_aabb[self._stand_bvh[name]] = np.concatenate([np.zeros(3), size])  # the broadphase reads the body's
+            model.geom_aabb[geom] = model.bvh_aabb[self._stand_bvh[name]] = np.concatenate(
+                [np.zeros(3), size]
+            )  # the broadphase reads the body's
             model.geom_rgba[geom, 3] = 1.0 if raised else 0.0
 
     def step(self, n_substeps: int = 1) -> None:
@@ -172,8 +173,13 @@ class World:
         if remaining:
             mujoco.mj_step(self.model, self.data, nstep=remaining)
 
-    def set_pose(self, joint_positions: np.ndarray, gripper_width: float, object_poses: dict[str, tuple[np.ndarray, np.ndarray]],
-                 marble_positions: np.ndarray | None = None) -> None:
+    def set_pose(
+        self,
+        joint_positions: np.ndarray,
+        gripper_width: float,
+        object_poses: dict[str, tuple[np.ndarray, np.ndarray]],
+        marble_positions: np.ndarray | None = None,
+    ) -> None:
         """Pose the scene directly, without physics (for drawing recorded states): the arm's joints
         (rad), each finger at half `gripper_width` (m), tracked objects at (position m, quaternion
         (w, x, y, z)), marbles at their centres (NUM_MARBLES, 3) m; velocities zero; kinematics updated."""

@@ -180,7 +180,9 @@ TASK_SPECS: Final[dict[str, TaskSpec]] = {
     for spec in (
         TaskSpec("pick-banana", "banana", "basket", ("banana", "basket"), 60.0, banana_in_basket),
         TaskSpec("pick-fruit-basket", "basket", "tray", ("basket", "tray"), 60.0, lambda w: resting_on_tray(w, "basket")),
-        TaskSpec("pick-cereal", "bowl", "tray", ("bowl", "pedestal", "tray"), 60.0, lambda w: resting_on_tray(w, "bowl"), watches_pedestal=True),
+        TaskSpec(
+            "pick-cereal", "bowl", "tray", ("bowl", "pedestal", "tray"), 60.0, lambda w: resting_on_tray(w, "bowl"), watches_pedestal=True
+        ),
         TaskSpec(
             "pour-cereal",
             "cup",

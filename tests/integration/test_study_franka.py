@@ -18,7 +18,10 @@ from lilac_robot.study.proctor import ConsoleConductor
 from lilac_robot.study.record import StudyFolder
 from lilac_robot.teleop.log import read_session_log
 
-pytestmark = [pytest.mark.xdist_group("franky"), pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium (scripts/setup.sh installs it)")]
+pytestmark = [
+    pytest.mark.xdist_group("franky"),
+    pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium (scripts/setup.sh installs it)"),
+]
 
 PROTOCOL = """\
 [study]
@@ -40,7 +43,9 @@ def test_on_a_real_robot_backend_the_proctor_scores_the_trial(tmp_path: Path) ->
     failures: list[BaseException] = []
     try:
         study = StudyFolder.open_for_writing(tmp_path / "study", PROTOCOL, simulated=False, users=None, run=None)
-        app = ConsoleApp(ConsoleSettings(run=None, robot="franka", host=server.host, log_dir=tmp_path / "sessions"), port=free_port(), light=True)
+        app = ConsoleApp(
+            ConsoleSettings(run=None, robot="franka", host=server.host, log_dir=tmp_path / "sessions"), port=free_port(), light=True
+        )
         try:
             with study.writing():
                 participant = study.enrol("P02")

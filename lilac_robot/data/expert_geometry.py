@@ -32,6 +32,8 @@ CUP_YAW_TOLERANCE_RAD: Final[float] = 0.08  # the cup's: the fingers' line is th
 CUP_PAD_TOLERANCE_M: Final[float] = 0.003  # ... and through the cup's axis
 OPEN_GAP_M: Final[float] = 0.0798  # between the finger pads of the open hand
 TILT_DEADBAND_RAD: Final[float] = 0.1  # hand tilt (roll/pitch) left alone while reaching for a grasp
+BOWL_GRASP_BELOW_RIM_M: Final[float] = 0.012  # the grasp on the bowl's wall, below its rim
+CUP_GRASP_BELOW_RIM_M: Final[float] = 0.02  # the grasp around the cup's body, below its rim
 POUR_BOTTOM_CLEARANCE_M: Final[float] = 0.02  # upright cup's bottom above the target's rim at the pour pose
 POUR_EDGE_BEFORE_CENTRE_M: Final[float] = 0.03  # pour edge short of the target's centre (marbles fly on along d)
 POUR_EDGE_ABOVE_RIM_M: Final[float] = 0.05  # tilted past ~70 degrees: the hand hangs this low below the edge
@@ -189,11 +191,11 @@ def grasp_for(task_id: str, obs: Observation, pour: PourFrame | None = None) -> 
         return Grasp(point, grasp_yaw_near(hand, yaw), 2 * objects.BASKET_HANDLE_RADIUS_M, objects.BASKET_HANDLE_RADIUS_M)
     if carried == "bowl":  # the rim on the bowl's -y side (towards the tray), fingers across the wall
         ring = objects.BOWL.outer_radius - objects.BOWL.wall / 2
-        below_rim = 0.012
+        below_rim = BOWL_GRASP_BELOW_RIM_M
         point = position + np.array([0.0, -ring, objects.BOWL.height - below_rim])
         return Grasp(point, grasp_yaw_near(hand, math.pi / 2), objects.BOWL.wall, below_rim)
     # cup: around its body near the top, fingers along the pour's tilt axis
-    below_rim = 0.02
+    below_rim = CUP_GRASP_BELOW_RIM_M
     point = position + rotations.rotate(quat, [0.0, 0.0, objects.CUP.height - below_rim])
     axis = (pour or pour_frame(task_id, obs)).axis
     return Grasp(

@@ -34,14 +34,13 @@ from typing import Final
 import numpy as np
 
 from lilac_robot.data.episode import Episode
+from lilac_robot.data.expert_geometry import BOWL_GRASP_BELOW_RIM_M, CUP_GRASP_BELOW_RIM_M
 from lilac_robot.data.lila_objects import estimated_object_positions
 from lilac_robot.world import objects, rotations
 from lilac_robot.world.layout import PLACED_OBJECTS, Layout, Placement, sample_layout, twin_layout
 from lilac_robot.world.marbles import settled_cup_contents
 from lilac_robot.world.tasks import TASK_SPECS
 
-BOWL_GRASP_BELOW_RIM_M: Final[float] = 0.012  # the expert's grasp on the bowl's wall, below its rim
-CUP_GRASP_BELOW_RIM_M: Final[float] = 0.02  # the expert's grasp on the cup, below its rim
 POUR_RIM_BELOW_TCP_M: Final[float] = (
     0.088  # the target's rim below the TCP at the pour point: where the expert's pours put it (measured, `estimate_errors`)
 )

@@ -46,6 +46,16 @@ CELL_MARKER: Final[str] = "cell.json"
 TIMINGS_FILE: Final[str] = "timings.json"
 
 
+def dataset_folder(demos: int, seed: int, rounds: int = 0) -> Path:
+    """DIR-relative folder of the dataset of `demos` per task and `seed`, after `rounds` of aggregation."""
+    return Path("data") / (f"demos{demos}_seed{seed}" + (f"_rounds{rounds}" if rounds else ""))
+
+
+def run_folder(demos: int, rounds: int, seed: int, method: str) -> Path:
+    """DIR-relative folder of `method`'s run trained on `dataset_folder(demos, seed, rounds)`."""
+    return Path("runs") / f"demos{demos}_rounds{rounds}_seed{seed}" / method
+
+
 def _fresh(target: Path) -> Path:
     """A clean hidden temporary sibling of `target` for a stage to build in (a killed run's is discarded)."""
     partial = target.with_name(f".{target.name}.partial")
@@ -113,15 +123,15 @@ class SweepRunner:
         if cell.method not in MODEL_METHODS:
             return None
         demos, rounds, seed = int(cell.demos_per_task or 0), int(cell.aggregation_rounds or 0), int(cell.seed or 0)
-        stages = [f"data/demos{demos}_seed{seed}", f"runs/demos{demos}_rounds{rounds}_seed{seed}/{cell.method}"]
+        stages = [dataset_folder(demos, seed), run_folder(demos, rounds, seed, cell.method)]
         if rounds:
-            stages += [f"data/demos{demos}_seed{seed}_rounds{rounds}", f"runs/demos{demos}_rounds0_seed{seed}/lila"]
-        needed = set(stages)
+            stages += [dataset_folder(demos, seed, rounds), run_folder(demos, 0, seed, "lila")]
+        needed = {str(stage) for stage in stages}
         known = [self._timings[stage] for stage in needed if stage in self._timings]
         return round(sum(known), 1) if len(known) == len(needed) else None
 
     def _dataset(self, demos: int, seed: int) -> Path:
-        target = self.out / "data" / f"demos{demos}_seed{seed}"
+        target = self.out / dataset_folder(demos, seed)
         if target.is_dir():
             return target
         from lilac_robot.data.generate import generate_dataset
@@ -136,19 +146,19 @@ class SweepRunner:
         self._finish_stage(partial, target, started)
         return target
 
-    def _aggregated(self, dataset: Path, rounds: int, seed: int) -> Path:
+    def _aggregated(self, demos: int, rounds: int, seed: int) -> Path:
         """The dataset after `rounds` rounds of `lilac data aggregate`, rolling out the LILA run trained
         on `dataset` (the instruction space is what aggregation improves; every method then trains
-        on the same aggregated data): DIR/data/<dataset>_rounds<R>."""
+        on the same aggregated data)."""
+        dataset = self._dataset(demos, seed)
         if rounds == 0:
             return dataset
-        target = dataset.with_name(f"{dataset.name}_rounds{rounds}")
+        target = self.out / dataset_folder(demos, seed, rounds)
         if target.is_dir():
             return target
         from lilac_robot.aggregation.rounds import AggregationPlan, aggregate_dataset
 
-        demos = int(dataset.name.split("_")[0].removeprefix("demos"))
-        base = self._trained(dataset, "lila", self.out / "runs" / f"demos{demos}_rounds0_seed{seed}" / "lila", seed)
+        base = self._trained(dataset, "lila", self.out / run_folder(demos, 0, seed, "lila"), seed)
         plan = AggregationPlan(rounds=rounds, tasks=self.spec.tasks, seed=seed, **self.spec.aggregate)
         self.log(f"aggregating {target.relative_to(self.out)}")
         started, partial = time.perf_counter(), _fresh(target)
@@ -169,10 +179,6 @@ class SweepRunner:
         train(read_episodes(dataset), config, partial, dataset_name=str(dataset), progress=False, inputs=[dataset])
         self._finish_stage(partial, target, started)
         return target
-
-    def _run(self, dataset: Path, cell: Cell) -> Path:
-        target = self.out / "runs" / f"demos{cell.demos_per_task}_rounds{cell.aggregation_rounds}_seed{cell.seed}" / cell.method
-        return self._trained(dataset, cell.method, target, int(cell.seed or 0))
 
     def _evaluate(self, cell: Cell, run: Path | None) -> dict[str, Any]:
         from lilac_robot.evaluation.harness import EvaluationConfig, run_evaluation
@@ -212,9 +218,9 @@ class SweepRunner:
         """Run (or reuse) one cell through generate -> [aggregate] -> train -> evaluate."""
         run = None
         if cell.method in MODEL_METHODS:
-            seed = int(cell.seed or 0)
-            dataset = self._aggregated(self._dataset(int(cell.demos_per_task or 0), seed), int(cell.aggregation_rounds or 0), seed)
-            run = self._run(dataset, cell)
+            demos, rounds, seed = int(cell.demos_per_task or 0), int(cell.aggregation_rounds or 0), int(cell.seed or 0)
+            dataset = self._aggregated(demos, rounds, seed)
+            run = self._trained(dataset, cell.method, self.out / run_folder(demos, rounds, seed, cell.method), seed)
         return self._evaluate(cell, run)
 
     # -- the whole grid --------------------------------------------------------------------------

@@ -70,3 +70,17 @@ def test_bad_paths_exit_two_without_output(tmp_path: Path, small_dataset: Path):
     result = _cli("plot", str(small_dataset), "--out", str(tmp_path / "p.png"), "--intents", "tilt-cup")
     assert result.returncode == 2 and "no episodes" in result.stderr
     assert not (tmp_path / "p.png").exists() and not (tmp_path / "paths.jpg").exists()
+
+
+def test_a_reader_that_stops_reading_ends_the_command_quietly(small_dataset: Path):
+    """`lilac data info D | head -1`: stdout closed before the command writes is not an error."""
+    child = subprocess.Popen(
+        [sys.executable, "-m", "lilac_robot.cli", "data", "info", str(small_dataset)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert child.stdout is not None and child.stderr is not None
+    child.stdout.close()  # before the child has started: its first write meets a closed pipe
+    stderr = child.stderr.read().decode()
+    assert child.wait(timeout=120) == 0, stderr
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr

@@ -51,7 +51,10 @@ hidden_dim = 16
 
 
 def _markers(out: Path) -> dict[str, tuple[int, int]]:
-    return {p.parent.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in (out / "cells").glob("*/cell.json")}
+    """Finished cells: their markers' identity. A hidden staging folder holds its cell.json before the
+    rename that finishes the cell, so a kill in between leaves a marker that does not count."""
+    markers = (p for p in (out / "cells").glob("*/cell.json") if not p.parent.name.startswith("."))
+    return {p.parent.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in markers}
 
 
 def test_a_killed_sweep_resumes_without_redoing_finished_cells(tmp_path: Path) -> None:

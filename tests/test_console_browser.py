@@ -205,6 +205,36 @@ def test_teaching_a_rejected_phrase_from_the_page_makes_it_understood(console, a
     wait_until(lambda: "Not understood" in app.page.understood.content, what="the phrase rejected again")
 
 
+def test_utterances_and_button_clicks_reach_the_robot_while_the_stick_streams(console):
+    """viser sends a panel's GUI messages through one sender that keeps only the latest of each
+    50 ms window; with the stick re-sent every 5 ms, a typed text, a form's submit or a button's
+    click that viser sent itself would be replaced before it left the page. Every utterance said
+    and every Drive button clicked must still reach the robot, once each and in order."""
+    app, page, steps, _ = console
+    app.start_episode(EpisodeRequest("pick-banana", "endeff", seed=3))
+    wait_until(lambda: app.episodes.running and steps.infos, what="the episode's first steps")
+    count = len(steps.infos)
+    page.evaluate("() => { window.lilacStream = setInterval(() => window.lilacConsole.setStick(0, 0), 5); }")
+    try:
+        said = ["move to the left", "a bit higher", "no, to the right"]
+        for text in said:
+            say(page, text)
+        for _ in range(2):
+            page.get_by_role("button", name="Mode", exact=True).click(no_wait_after=True)
+        wait_until(
+            lambda: [i.user_input.utterance for i in steps.since(count) if i.user_input.utterance] == said, what="the three utterances"
+        )
+        wait_until(lambda: sum(i.user_input.cycle_mode for i in steps.since(count)) == 2, what="the two mode presses")
+        page.get_by_role("button", name="Stop", exact=True).click(no_wait_after=True)
+        outcome = app.wait_episode(30.0)
+    finally:
+        page.evaluate("() => clearInterval(window.lilacStream)")
+    assert outcome is not None and outcome.outcome == "stopped", outcome
+    log = read_session_log(outcome.log_path)
+    assert [s["input"]["utterance"] for s in log.steps if s["input"]["utterance"]] == said
+    assert sum(s["input"]["cycle_mode"] for s in log.steps) == 2
+
+
 class ScriptedStick:
     """A closed-loop script for the stick and buttons of end-effector control, as a careful person
     would use them through a laggy page: from the latest observation, the scripted expert's twist

@@ -21,8 +21,6 @@ CHROMIUM_ARGS = (
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 )  # fmt: skip
 VIEWPORT: ViewportSize = {"width": 1024, "height": 640}  # software WebGL: its cost grows with the pixels
-TYPING_PAUSE_MS = 300
-"""Between the last keystroke of an utterance and its Enter, ms (`say`)."""
 
 
 def free_port() -> int:
@@ -65,11 +63,9 @@ def field(page: Any, label: str) -> Any:
 
 def say(page: Any, text: str) -> None:
     """Type `text` into the utterance box and press Enter with the keyboard, as a person would
-    (focus, then key events: no waiting for the busy page's layout to settle first). The page
-    sends the field's value and the form's submit as separate messages, so an Enter in the same
-    instant as the text can reach the server before the text does (the utterance is then lost, as
-    CI saw once); a person's Enter comes a moment after the last keystroke, and so does this one."""
+    (focus, then key events: no waiting for the busy page's layout to settle first). The page's
+    script sends the box's text with the Enter as one message (`client.js`), so the Enter may
+    follow the text at once."""
     field(page, "utterance").focus()
     page.keyboard.insert_text(text)
-    page.wait_for_timeout(TYPING_PAUSE_MS)
     page.keyboard.press("Enter")

@@ -2,9 +2,15 @@
 //
 // Runs once per page (window.lilacConsole guards it). Everything it sends goes through one
 // viser text input (the "lilac-channel" field, hidden here) as JSON:
-//   {"z": [x, y], "presses": {button: count}, "source": "pad" | "keys" | "gamepad", "seq": n}
-// z in [-1, 1]^2 (x right, y up). Button presses are monotonic counters, so a message that viser
-// drops while throttling (it sends the latest value at most every 50 ms) loses no press. While the
+//   {"z": [x, y], "presses": {button: count}, "said": {"count": n, "recent": [text, ...]},
+//    "source": "pad" | "keys" | "gamepad", "seq": n}
+// z in [-1, 1]^2 (x right, y up). viser sends every GUI message of a panel through one sender
+// that keeps only the latest message of each 50 ms window, so any message may be replaced by
+// the next one. Nothing sent here may be lost that way: presses are monotonic counters, and
+// utterances (Enter in the utterance box, or its Say button) a count with the last SAID_KEPT
+// texts, so the latest message always carries everything the server has not seen. The Drive
+// buttons (the canvas's data-buttons, label -> button) and Say are taken from viser for the
+// same reason: a click viser sends itself can be replaced by the stick's next message. While the
 // stick is off centre the value is re-sent every HEARTBEAT_MS: the server reads a stick it has
 // not heard of for 0.5 s as centred, so a frozen or closed page never keeps the arm moving.
 //
@@ -17,6 +23,7 @@
   const HEARTBEAT_MS = 200;
   const TICK_MS = 50;  // gamepad polling and the heartbeat check
   const DEAD_BAND = 0.1;
+  const SAID_KEPT = 16;
   const KEY_AXES = {
     ArrowRight: [0, 1], KeyD: [0, 1], ArrowLeft: [0, -1], KeyA: [0, -1],
     ArrowUp: [1, 1], KeyW: [1, 1], ArrowDown: [1, -1], KeyS: [1, -1],
@@ -28,7 +35,7 @@
   const PAD_BUTTONS = { 0: "gripper_toggle", 1: "new_correction", 2: "end_correction", 3: "cycle_mode", 9: "stop" };
   const state = {
     sources: { pad: [0, 0], keys: [0, 0], gamepad: [0, 0] },
-    presses: {}, seq: 0, lastSent: "", lastSentAt: 0, source: "pad",
+    presses: {}, said: { count: 0, recent: [] }, seq: 0, lastSent: "", lastSentAt: 0, source: "pad",
     held: new Set(), padButtons: {}, dragging: false,
   };
 
@@ -53,6 +60,13 @@
     return field.input;
   }
 
+  // A value set as typing would set it, so viser's input sees the change.
+  function setInputValue(input, value) {
+    const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
+    setter.call(input, value);
+    input.dispatchEvent(new Event("input", { bubbles: true }));
+  }
+
   function stick() {
     const s = state.sources[state.source];
     return [Math.max(-1, Math.min(1, s[0])), Math.max(-1, Math.min(1, s[1]))];
@@ -62,15 +76,12 @@
     const input = channel();
     if (!input) return;
     const z = stick();
-    const body = JSON.stringify({ z: z, presses: state.presses, source: state.source });
+    const body = JSON.stringify({ z: z, presses: state.presses, said: state.said, source: state.source });
     const now = performance.now();
     const moving = z[0] !== 0 || z[1] !== 0;
     if (!force && body === state.lastSent && !(moving && now - state.lastSentAt >= HEARTBEAT_MS)) return;
     state.seq += 1;
-    const value = JSON.stringify({ z: z, presses: state.presses, source: state.source, seq: state.seq });
-    const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
-    setter.call(input, value);
-    input.dispatchEvent(new Event("input", { bubbles: true }));
+    setInputValue(input, JSON.stringify({ z: z, presses: state.presses, said: state.said, source: state.source, seq: state.seq }));
     state.lastSent = body;
     state.lastSentAt = now;
     drawPad();
@@ -92,6 +103,34 @@
     }
     send(true);
   }
+
+  // The utterance box's text, said (an empty box closes the correction prompt on the server).
+  function say() {
+    const box = findInput("utterance");
+    if (!box) return;
+    const text = box.value;
+    setInputValue(box, "");
+    state.said = { count: state.said.count + 1, recent: [...state.said.recent, text].slice(-SAID_KEPT) };
+    send(true);
+  }
+
+  // The viser button under a click, as a Drive button's name or "say" (null for any other).
+  function pageButton(target) {
+    const button = target && target.closest ? target.closest("button") : null;
+    const canvas = padCanvas();
+    if (!button || !canvas) return null;
+    const label = button.textContent.trim();
+    if (label === "Say") return "say";
+    return JSON.parse(canvas.dataset.buttons || "{}")[label] || null;
+  }
+
+  window.addEventListener("click", (event) => {
+    const name = pageButton(event.target);
+    if (!name) return;
+    event.preventDefault();
+    event.stopImmediatePropagation();  // viser must not send the click as well
+    if (name === "say") say(); else press(name);
+  }, true);
 
   // -- the on-page pad ----------------------------------------------------------------------
   function padCanvas() { return document.getElementById("lilac-pad"); }
@@ -155,6 +194,12 @@
   }
 
   window.addEventListener("keydown", (event) => {
+    if (event.key === "Enter" && !event.isComposing && event.target === findInput("utterance")) {
+      event.preventDefault();  // the form's own submit could be replaced by the stick's next message
+      event.stopImmediatePropagation();
+      say();
+      return;
+    }
     if (typing(event)) return;
     if (KEY_AXES[event.code]) {
       state.held.add(event.code);

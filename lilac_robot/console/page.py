@@ -46,6 +46,7 @@ CHANNEL_LABEL: Final[str] = "lilac-channel"
 LOG_LINES_SHOWN: Final[int] = 12
 BUTTON_LABELS: Final[dict[str, str]] = {
     "gripper_toggle": "Gripper", "new_correction": "Correction", "end_correction": "End correction", "cycle_mode": "Mode",
+    "stop": "Stop",
 }  # fmt: skip
 PAD_PIXELS: Final[int] = 180
 
@@ -93,9 +94,8 @@ class ConsolePage:
         gui.set_panel_label("lilac console")
         gui.add_markdown(f"**lilac console**: {title}")
         with gui.add_folder("Say"):
-            with gui.add_form(None) as form:
-                self.utterance = gui.add_text("utterance", "", hint="Type an instruction or a correction, then Enter")
-                self.say_button = gui.add_button("Say")
+            self.utterance = gui.add_text("utterance", "", hint="Type an instruction or a correction, then Enter")
+            gui.add_button("Say")  # client.js sends its clicks, and Enter in the box, with the text
             self.understood = gui.add_markdown(describe_parse(None))
         with gui.add_folder("Teach"):
             self.teach_help = gui.add_markdown("*After an utterance, pick what you meant to teach it.*")
@@ -105,12 +105,13 @@ class ConsolePage:
             self.undo_button = gui.add_button("Undo teaching")
             self.teach_result = gui.add_markdown("")
         with gui.add_folder("Drive"):
+            buttons = json.dumps({label: name for name, label in BUTTON_LABELS.items()})
             gui.add_html(
-                f'<canvas id="lilac-pad" width="{PAD_PIXELS}" height="{PAD_PIXELS}" style="touch-action:none;display:block;margin:auto"></canvas>'
-                + client_script_loader()
+                f'<canvas id="lilac-pad" width="{PAD_PIXELS}" height="{PAD_PIXELS}" data-buttons=\'{buttons}\' '
+                'style="touch-action:none;display:block;margin:auto"></canvas>' + client_script_loader()
             )
-            self.buttons = {name: gui.add_button(label) for name, label in BUTTON_LABELS.items()}
-            self.stop_button = gui.add_button("Stop", color="red")
+            for name, label in BUTTON_LABELS.items():  # client.js sends their clicks as presses
+                gui.add_button(label, color="red" if name == "stop" else None)
             self.channel = gui.add_text(CHANNEL_LABEL, "")
         with gui.add_folder("Status"):
             self.status = gui.add_markdown("*No episode yet.*")
@@ -131,7 +132,8 @@ class ConsolePage:
             self.download = gui.add_button("Download session log", disabled=True)
         proctor.dock_left()
         self._presses_seen: dict[str, int] = {}
-        self._wire(form)
+        self._said_seen = 0
+        self._wire()
         episodes.on("step", self._on_step)
         episodes.on("parse", self._on_parse)
         episodes.on("episode_start", self._on_episode_start)
@@ -140,12 +142,7 @@ class ConsolePage:
         server.on_client_disconnect(lambda client: self._on_disconnect())
 
     # -- page -> console --------------------------------------------------------------------------
-    def _wire(self, form: Any) -> None:
-        form.on_submit(lambda event: self._say())
-        self.say_button.on_click(lambda event: self._say())
-        for name, button in self.buttons.items():
-            button.on_click(lambda event, name=name: self.episodes.device.press(name))
-        self.stop_button.on_click(lambda event: self.episodes.device.press("stop"))
+    def _wire(self) -> None:
         self.channel.on_update(lambda event: self._on_channel(self.channel.value))
         for button in self.teach_buttons:
             button.on_click(lambda event, button=button: self._teach(button.label.removeprefix("meant: ")))
@@ -157,11 +154,14 @@ class ConsolePage:
         self.download.on_click(lambda event: self._download(event.client))
 
     def _on_channel(self, value: str) -> None:
-        """The browser's stick and cumulative button counts (`client.js`)."""
+        """The browser's stick, cumulative button counts and utterances (`client.js`): the
+        presses and utterances counted past those already taken are new."""
         try:
             message = json.loads(value)
             x, y = (float(v) for v in message["z"])
             presses = {str(k): int(v) for k, v in message.get("presses", {}).items()}
+            said = message.get("said", {"count": 0, "recent": []})
+            said_count, recent = int(said["count"]), [str(text) for text in said["recent"]]
         except (ValueError, TypeError, KeyError):
             return  # not from client.js: ignore rather than move
         self.episodes.device.set_stick(x, y)
@@ -170,14 +170,17 @@ class ConsolePage:
                 for _ in range(max(0, count - self._presses_seen.get(name, 0))):
                     self.episodes.device.press(name)
                 self._presses_seen[name] = max(count, self._presses_seen.get(name, 0))
+        new = min(max(0, said_count - self._said_seen), len(recent))
+        self._said_seen = max(said_count, self._said_seen)
+        for text in recent[len(recent) - new :]:
+            self._say(text)
 
     def _on_disconnect(self) -> None:
         self.episodes.device.release_stick()
         self._presses_seen.clear()
+        self._said_seen = 0
 
-    def _say(self) -> None:
-        text = self.utterance.value
-        self.utterance.value = ""
+    def _say(self, text: str) -> None:
         if not text.strip():
             self.episodes.console.cancel_prompt()
             return

@@ -54,7 +54,8 @@ def start_study_run(protocol: Path, study: Path, participant: str, timeout_s: fl
     port = free_port()
     command = [sys.executable, "-m", "lilac_robot.cli", "study", "run", str(protocol), "--participant", participant, "--out", str(study),
                "--port", str(port), "--light"]  # fmt: skip
-    process = subprocess.Popen(command, env=dict(os.environ, MUJOCO_GL="egl", HF_HUB_OFFLINE="1"), stdout=subprocess.DEVNULL,
+    environment = dict(os.environ, MUJOCO_GL="egl", HF_HUB_OFFLINE="1", PYTHONFAULTHANDLER="1")  # SIGABRT dumps every thread
+    process = subprocess.Popen(command, env=environment, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -68,6 +69,19 @@ def start_study_run(protocol: Path, study: Path, participant: str, timeout_s: fl
     process.kill()
     process.wait()
     raise AssertionError("lilac study run never served its page")
+
+
+def wait_exit(process: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    """Wait for `process` to exit; one still running after `timeout_s` is made to dump every
+    thread's stack (SIGABRT, faulthandler) and the test fails with that dump, so a hang says where."""
+    try:
+        process.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGABRT)
+        process.wait(30)
+        raise AssertionError(
+            f"lilac study run did not exit within {timeout_s:g} s; its threads:\n{process.stderr.read()[-20000:]}"
+        ) from None
 
 
 def end(process: subprocess.Popen) -> None:
@@ -104,7 +118,7 @@ def test_the_proctor_steps_through_and_the_questionnaire_answers_land_in_the_rec
             assert dialog.get_by_role("slider").get_attribute("aria-valuenow") == "15"
             field(page, "comments").fill("the stick felt slow")
             dialog.get_by_role("button", name="Submit").click(no_wait_after=True)
-            process.wait(60)
+            wait_exit(process)
     finally:
         end(process)
     assert process.returncode == 0, process.stderr.read()
@@ -150,7 +164,7 @@ def test_a_study_interrupted_mid_trial_resumes_at_that_trial(tmp_path: Path) -> 
                 assert time.monotonic() < deadline, "the trial never got under way"
                 time.sleep(0.02)
             process.send_signal(signal.SIGINT)
-            process.wait(60)
+            wait_exit(process)
     finally:
         end(process)
     assert process.returncode == 130, process.stderr.read()
@@ -163,7 +177,7 @@ def test_a_study_interrupted_mid_trial_resumes_at_that_trial(tmp_path: Path) -> 
             page.get_by_role("button", name="Start trial").click(no_wait_after=True)
             page.get_by_role("button", name="Start questionnaire").click(no_wait_after=True)
             page.get_by_role("dialog").get_by_role("button", name="Submit").click(no_wait_after=True)
-            process.wait(60)
+            wait_exit(process)
     finally:
         end(process)
     assert process.returncode == 0, process.stderr.read()

@@ -27,7 +27,7 @@ from lilac_robot.robot.kinematics import JOINT_LOWER_LIMITS_RAD, JOINT_UPPER_LIM
 from lilac_robot.world.arm import HOME_JOINT_POSITIONS
 from lilac_robot.robot.safety import SafetyFilter
 from lilac_robot.robot.safety_limits import InvalidSafetyLimits, SafetyLimits, geometry_extent_base
-from lilac_robot.robot.workspace_guard import closing_fraction
+from lilac_robot.robot.workspace_guard import BRAKING_DECELERATION_MPS2, braking_room, closing_fraction, face_room
 
 LIMITS = SafetyLimits()
 HOME_TCP = tcp_transform(HOME_JOINT_POSITIONS)
@@ -102,10 +102,10 @@ def extreme_bounds(robot: RecordingRobot, limits: SafetyLimits) -> list[Bounds]:
     geometry's lowest and highest points now and how low / high each may end this period, then the
     wrist links' lowest height now and how low it may end (the wrist is kept above the floor only):
     inside the shrunk box each stays inside, outside it gets no further out, and it closes at most
-    `closing_fraction(T)` of its distance to a face in one period T."""
+    `face_room(d, T)` of its distance d to a face in one period T."""
     inner_lower = limits.workspace_lower_base + limits.geometry_margin_m
     inner_upper = limits.workspace_upper_base - limits.geometry_margin_m
-    closing = closing_fraction(1.0 / robot.control_rate_hz)
+    period_s = 1.0 / robot.control_rate_hz
     bounds = []
     for q in configurations(robot):
         now = flange_points_base(tcp_transform(q))
@@ -113,8 +113,9 @@ def extreme_bounds(robot: RecordingRobot, limits: SafetyLimits) -> list[Bounds]:
         wrist_low = float(wrist_points_base(q)[:, 2].min())
         bounds.append(
             (
-                low, high, low + closing * np.minimum(0.0, inner_lower - low), high + closing * np.maximum(0.0, inner_upper - high),
-                wrist_low, wrist_low + closing * min(0.0, inner_lower[2] - wrist_low),
+                low, high, low - face_room(np.maximum(0.0, low - inner_lower), period_s),
+                high + face_room(np.maximum(0.0, inner_upper - high), period_s),
+                wrist_low, wrist_low - float(face_room(np.array(max(0.0, wrist_low - inner_lower[2])), period_s)),
             )
         )  # fmt: skip
     return bounds
@@ -291,11 +292,31 @@ def test_tilted_and_twisted_hand_near_the_faces(
         assert min(gaps) < 1e-9, f"axis {axis} was clipped short of every bound"
 
 
+@pytest.mark.parametrize("period_s", [0.1, 0.05, 0.01])
+def test_the_braking_room_lets_the_approach_stop_at_the_face_and_slow_by_at_most_a_t_per_period(period_s: float) -> None:
+    """s = braking_room(d): from speed s / T the geometry stops within d - s at the planned
+    deceleration a, (s / T)^2 / (2 a) = d - s; along a braked approach (d -> d - s each period)
+    the speed drops by at most a T per period; near the face the exponential closing is tighter."""
+    a = BRAKING_DECELERATION_MPS2
+    distances = np.linspace(0.0, 0.2, 401)
+    room = braking_room(distances, period_s)
+    np.testing.assert_allclose((room / period_s) ** 2 / (2 * a), distances - room, atol=1e-12)
+    assert np.all((room >= 0.0) & (room <= distances))
+    d, speeds = 0.2, []
+    while d > 1e-4:
+        s = float(braking_room(np.array(d), period_s))
+        speeds.append(s / period_s)
+        d -= s
+    assert max(-np.diff(speeds)) <= a * period_s * (1 + 1e-9)
+    near = np.array([0.001, 0.005])
+    np.testing.assert_array_equal(face_room(near, period_s), closing_fraction(period_s) * near)
+
+
 def test_workspace_stops_the_geometry_on_the_boundary() -> None:
     robot = RecordingRobot(control_rate_hz=10.0)
     safety = SafetyFilter(robot, limits_around_home(x_hi=0.01))  # the hand's front 1 cm short of the shrunk box's face
     safety.command(np.array([0.2, 0.1, 0.0, 0.0, 0.0, 0.0]), 1.0)
-    np.testing.assert_allclose(robot.received[-1][0], [closing_fraction(0.1) * 0.1, 0.1, 0.0, 0.0, 0.0, 0.0])  # c of 1 cm in 0.1 s
+    np.testing.assert_allclose(robot.received[-1][0], [face_room(np.array(0.01), 0.1) / 0.1, 0.1, 0.0, 0.0, 0.0, 0.0])  # 1 cm in 0.1 s
     safety.command(np.array([-0.2, 0.0, 0.0, 0.0, 0.0, 0.0]), 1.0)
     np.testing.assert_allclose(robot.received[-1][0], [-0.2, 0, 0, 0, 0, 0])  # away from the wall: untouched
     assert safety.counters.workspace_clipped == 1
@@ -341,7 +362,7 @@ def test_the_servo_reference_is_bounded_too() -> None:
     sent = robot.received[-1][0]
     inner_floor = safety.limits.workspace_min_base[2] + safety.limits.geometry_margin_m
     assert reference_lowest + sent[2] * 0.1 == pytest.approx(
-        reference_lowest + closing_fraction(0.1) * (inner_floor - reference_lowest), abs=1e-9
+        reference_lowest - face_room(np.array(reference_lowest - inner_floor), 0.1), abs=1e-9
     )
     assert_within_limits(robot, safety.limits)
 

@@ -235,21 +235,17 @@ def test_servo_overshoot_past_a_commanded_stop_stays_inside_the_margin(rate_hz: 
     home = safety.reset(0)
     clear_the_table(robot)
     move_to(safety, rate_hz, np.array(start), home.ee_quat_base, seconds=4.0)
-    clearance, beyond, peak_speed = drive(robot, safety, np.array(twist), seconds=1.5)
+    clearance, beyond, peak_speed = drive(robot, safety, np.array(twist), seconds=2.0)  # braking from 0.25 m/s takes 0.5 s
     assert beyond < LIMITS.geometry_margin_m, f"the arm overshot the commanded stop by {beyond * 1000:.2f} mm"
     assert clearance > 0.0
     assert peak_speed < SPEED_OVERSHOOT_BOUND * LIMITS.max_linear_speed
     assert geometry_beyond_inner_box(robot) > -LIMITS.geometry_margin_m, "the hand stopped short of the face"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known defect (found by hypothesis, 2026-12-15): rolling the hand into the table at 10 Hz about this axis, "
-    "the arm's servo overshoots the filtered reference by about 12 mm in one period (the filter approved 5.7 mm of "
-    "descent, the TCP fell 16 mm) and a finger pad touches the table (-1.5 mm); the filter's closing fraction "
-    "assumes at most 3.5 mm of servo lag. Strict: this fails loudly once the overshoot is fixed.",
-)
 def test_rolling_into_the_table_at_10_hz_about_the_overshoot_axis_keeps_the_fingers_off_it() -> None:
+    """Found by hypothesis: with the exponential closing alone the approach braked from 0.2 to
+    0.08 m/s in one period, the servos overshot the reference by 12 mm and a finger pad touched the
+    table (-1.5 mm); the braking bound (`workspace_guard.braking_room`) keeps it off."""
     axis_angle_rad = -1.28125
     robot, safety, _ = tilted_hand(10.0, axis_angle_rad, 0.0)
     down = np.array([0.0, 0.0, -0.25, np.cos(axis_angle_rad), np.sin(axis_angle_rad), 0.0])

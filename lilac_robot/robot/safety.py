@@ -24,11 +24,13 @@ servos drive to runs on, past a face). From each, the commanded pose one period 
 
 which puts point k at p' + R' P_k. Per base axis i, let low_i(R) = min_k (R P_k)_i and
 high_i(R) = max_k (R P_k)_i be the geometry's extent about the TCP. The geometry's lowest point
-p_i + low_i(R) may move down by at most c max(0, p_i + low_i(R) - (lo_i + m)) and its highest up by
-at most c max(0, hi_i - m - p_i - high_i(R)), with c = 1 - exp(-dt / APPROACH_TIME_S)
-(`closing_fraction`): inside the shrunk box it stays inside (closing on a face exponentially with
-a 0.1 s time constant at any rate, rather than stopping dead on it, which the servos would
-overshoot), and already outside it may
+p_i + low_i(R) may move down by at most room(max(0, p_i + low_i(R) - (lo_i + m))) and its highest
+up by at most room(max(0, hi_i - m - p_i - high_i(R))), with room(d) = min(c d, s_brake(d))
+(`workspace_guard.face_room`): c = 1 - exp(-dt / APPROACH_TIME_S) (`closing_fraction`, closing on
+a face exponentially with a 0.1 s time constant at any rate, rather than stopping dead on it,
+which the servos would overshoot) and s_brake(d) the most that still stops within d braking at
+0.5 m/s^2 (`braking_room`: a fast approach slows by at most 0.05 m/s per 10 Hz period, which the
+servos follow). Inside the shrunk box the geometry stays inside, and already outside it may
 move back in but not further out. For a given rotation that bounds v_i to an interval [a_i, b_i]
 (the tightest over the poses); v_i is clipped into it, which only shortens v_i (never reverses
 it) when 0 or v_i's side of 0 meets the interval. If the full rotation w leaves no such v (it

@@ -19,13 +19,36 @@ APPROACH_TIME_S: Final[float] = 0.1
 """Time constant of the geometry's approach to a face, s (`closing_fraction`)."""
 
 
+BRAKING_DECELERATION_MPS2: Final[float] = 0.5
+"""The deceleration the geometry's approach to a face is planned with, m/s^2 (`braking_room`)."""
+
+
+def braking_room(distance_m: np.ndarray, period_s: float) -> np.ndarray:
+    """The most the geometry may move towards a face `distance_m` (>= 0, m) away in one period T
+    and still stop before it braking at a = `BRAKING_DECELERATION_MPS2`: the largest s with
+    (s / T)^2 / (2 a) <= d - s, s = a T^2 (sqrt(1 + 2 d / (a T^2)) - 1). A fast approach thus slows
+    down by at most a T per period, which the servos follow without overshooting the reference (a
+    one-period drop from 0.2 to 0.06 m/s at 10 Hz overshot it by 12 mm); near the face, at the
+    fine approach speeds, the exponential closing (`closing_fraction`) is the tighter bound (at
+    10 Hz below d = 9.2 mm, where both allow 58 mm/s)."""
+    scale = BRAKING_DECELERATION_MPS2 * period_s * period_s
+    return scale * (np.sqrt(1.0 + 2.0 * distance_m / scale) - 1.0)
+
+
 def closing_fraction(period_s: float) -> float:
     """c = 1 - exp(-T / APPROACH_TIME_S): the fraction of its distance to a face the geometry may
     close in one control period T, s. The approach is exponential with the same time constant at
     any rate (63 % of the distance per period at 10 Hz, 9.5 % at 100 Hz): the hand brakes on a face
     instead of stopping dead on it, and the servos' lag within a period (measured: up to 3.5 mm at
-    10 Hz when the whole distance could close in one period) stays inside the margin."""
+    10 Hz when the whole distance could close in one period) stays inside the margin. Far from a
+    face `braking_room` is the tighter bound (`face_room` takes the smaller)."""
     return -math.expm1(-period_s / APPROACH_TIME_S)
+
+
+def face_room(distance_m: np.ndarray, period_s: float) -> np.ndarray:
+    """How far (>= 0, m) the geometry may move in one period T towards faces `distance_m` (>= 0, m)
+    away: min(c d, `braking_room`(d)), c = `closing_fraction`(T)."""
+    return np.minimum(closing_fraction(period_s) * distance_m, braking_room(distance_m, period_s))
 
 
 class WorkspaceGuard:
@@ -102,10 +125,9 @@ class WorkspaceGuard:
         wrist_offsets = self._wrist_offsets(wrist_frames, positions)
         wrist_low = wrist_offsets[:, :, 2].min(axis=1)
         # How far each pose's lowest / highest point may move along each axis this period (<= 0 / >= 0).
-        closing = closing_fraction(period_s)
-        room_down = closing * np.minimum(0.0, self._inner_lower - (positions + low))
-        room_up = closing * np.maximum(0.0, self._inner_upper - (positions + high))
-        wrist_room_down = closing * np.minimum(0.0, self._floor_m - (positions[:, 2] + wrist_low))
+        room_down = -face_room(np.maximum(0.0, positions + low - self._inner_lower), period_s)
+        room_up = face_room(np.maximum(0.0, self._inner_upper - (positions + high)), period_s)
+        wrist_room_down = -face_room(np.maximum(0.0, positions[:, 2] + wrist_low - self._floor_m), period_s)
 
         def velocity_bounds(scale: float) -> tuple[np.ndarray, np.ndarray]:
             """[a, b] on v with w scaled by `scale`: each rotation's own shift of the extremes taken off the room."""

@@ -55,8 +55,10 @@ def start_study_run(protocol: Path, study: Path, participant: str, timeout_s: fl
     command = [sys.executable, "-m", "lilac_robot.cli", "study", "run", str(protocol), "--participant", participant, "--out", str(study),
                "--port", str(port), "--light"]  # fmt: skip
     environment = dict(os.environ, MUJOCO_GL="egl", HF_HUB_OFFLINE="1", PYTHONFAULTHANDLER="1")  # SIGABRT dumps every thread
-    process = subprocess.Popen(command, env=environment, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    # As a terminal's Ctrl-C finds it: a runner started in the background (nohup, `cmd &`) hands
+    # its children SIGINT ignored, and the interrupted study would then run on (tests/test_generate.py).
+    process = subprocess.Popen(command, env=environment, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if process.poll() is not None:

@@ -51,6 +51,14 @@ def face_room(distance_m: np.ndarray, period_s: float) -> np.ndarray:
     return np.minimum(closing_fraction(period_s) * distance_m, braking_room(distance_m, period_s))
 
 
+def binding_distance(step_m: float, period_s: float) -> float:
+    """The distance to a face (m) below which `face_room` allows less than a motion of `step_m`
+    (m) in one period T: the larger of step / c and step + (step / T)^2 / (2 a), the inverses of
+    the exponential closing and of `braking_room`."""
+    braking = step_m + (step_m / period_s) ** 2 / (2.0 * BRAKING_DECELERATION_MPS2)
+    return max(step_m / closing_fraction(period_s), braking)
+
+
 class WorkspaceGuard:
     """Step 3 of the module docstring: the twist that keeps the flange geometry in the shrunk box
     and the wrist links above its floor."""
@@ -88,11 +96,12 @@ class WorkspaceGuard:
         return np.concatenate(placed, axis=1) - positions[:, None, :]
 
     def _far_from_every_face(self, positions: np.ndarray, wrist_frames: np.ndarray, speed: float, turn_rad: float, period_s: float) -> bool:
-        """Nothing can reach a face of the shrunk box within one period, whatever the rotation: no
-        flange point is farther than the reach from its TCP, and a wrist point (within its radius
-        of its link's origin) moves at most speed T plus its distance from the TCP times the turn."""
+        """No face of the shrunk box bounds this period's motion, whatever the rotation: every point
+        is farther from every face than `binding_distance` of the most it can move. No flange
+        point is farther than the reach from its TCP, and a wrist point (within its radius of its
+        link's origin) moves at most speed T plus its distance from the TCP times the turn."""
         step = speed * period_s
-        clearance = self._reach_m + step
+        clearance = self._reach_m + binding_distance(step, period_s)
         for position in positions.tolist():
             for p, lo, hi in zip(position, self._inner_lower_floats, self._inner_upper_floats):
                 if not lo < p - clearance or not p + clearance < hi:
@@ -100,7 +109,7 @@ class WorkspaceGuard:
         for position, frames in zip(positions.tolist(), wrist_frames[:, :, :3, 3].tolist()):
             for origin, radius in zip(frames, self._wrist_radii_m):
                 distance = math.dist(origin, position) + radius
-                if not origin[2] - radius - step - distance * turn_rad > self._floor_m:
+                if not origin[2] - radius - binding_distance(step + distance * turn_rad, period_s) > self._floor_m:
                     return False
         return True
 

@@ -23,11 +23,11 @@ from scipy.spatial.transform import Rotation
 from lilac_robot.errors import RobotFault, UserInputError
 from lilac_robot.robot.base import Observation, Robot
 from lilac_robot.robot.flange_geometry import WRIST_LINKS, flange_geometry_points_tcp, wrist_geometry_points_link
-from lilac_robot.robot.kinematics import JOINT_LOWER_LIMITS_RAD, JOINT_UPPER_LIMITS_RAD, link_transforms, tcp_pose, tcp_transform
+from lilac_robot.robot.kinematics import FLANGE_TO_TCP, JOINT_LOWER_LIMITS_RAD, JOINT_UPPER_LIMITS_RAD, link_transforms, tcp_pose, tcp_transform
 from lilac_robot.world.arm import HOME_JOINT_POSITIONS
 from lilac_robot.robot.safety import SafetyFilter
 from lilac_robot.robot.safety_limits import InvalidSafetyLimits, SafetyLimits, geometry_extent_base
-from lilac_robot.robot.workspace_guard import BRAKING_DECELERATION_MPS2, braking_room, closing_fraction, face_room
+from lilac_robot.robot.workspace_guard import BRAKING_DECELERATION_MPS2, WorkspaceGuard, braking_room, closing_fraction, face_room
 
 LIMITS = SafetyLimits()
 HOME_TCP = tcp_transform(HOME_JOINT_POSITIONS)
@@ -310,6 +310,34 @@ def test_the_braking_room_lets_the_approach_stop_at_the_face_and_slow_by_at_most
     assert max(-np.diff(speeds)) <= a * period_s * (1 + 1e-9)
     near = np.array([0.001, 0.005])
     np.testing.assert_array_equal(face_room(near, period_s), closing_fraction(period_s) * near)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    offset=wrist, faces=st.tuples(*(st.floats(0.0, 0.3) for _ in range(6))), rate=st.sampled_from([10.0, 100.0]),
+    linear=hnp.arrays(np.float64, 3, elements=st.floats(-0.25, 0.25)), angular=hnp.arrays(np.float64, 3, elements=st.floats(-1.0, 1.0)),
+)  # fmt: skip
+def test_the_guards_shortcut_skips_only_twists_the_bounds_would_pass(
+    offset: np.ndarray, faces: tuple[float, ...], rate: float, linear: np.ndarray, angular: np.ndarray
+) -> None:
+    """`WorkspaceGuard.limit` skips its bounds when every point is farther from every face than
+    the distance at which the room could bind; wherever it does, computing the bounds passes the
+    twist too (faces 0-30 cm from the geometry: the band where the shortcut used to skip a binding
+    exponential closing or braking bound)."""
+    q = np.clip(HOME_JOINT_POSITIONS + offset, JOINT_LOWER_LIMITS_RAD, JOINT_UPPER_LIMITS_RAD)
+    tcp = tcp_transform(q)
+    low, high = geometry_extent_base(tcp[:3, :3])
+    margin = LIMITS.geometry_margin_m
+    lower = tcp[:3, 3] + low - margin - np.array(faces[:3])
+    upper = tcp[:3, 3] + high + margin + np.array(faces[3:])
+    guard = WorkspaceGuard(SafetyLimits(workspace_min_base=tuple(lower), workspace_max_base=tuple(upper)))
+    frames = link_transforms(q[None, :])
+    poses, wrist_frames = frames[:, -1] @ FLANGE_TO_TCP, frames[:, [link - 1 for link in WRIST_LINKS]]
+    period_s = 1.0 / rate
+    speed, turn_rad = float(np.linalg.norm(linear)), float(np.linalg.norm(angular)) * period_s
+    if guard._far_from_every_face(poses[:, :3, 3], wrist_frames, speed, turn_rad, period_s):
+        guard._far_from_every_face = lambda *args: False  # the full computation, for this guard only
+        assert guard.limit(poses, wrist_frames, linear, angular, period_s) is None
 
 
 def test_workspace_stops_the_geometry_on_the_boundary() -> None:

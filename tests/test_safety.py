@@ -23,7 +23,14 @@ from scipy.spatial.transform import Rotation
 from lilac_robot.errors import RobotFault, UserInputError
 from lilac_robot.robot.base import Observation, Robot
 from lilac_robot.robot.flange_geometry import WRIST_LINKS, flange_geometry_points_tcp, wrist_geometry_points_link
-from lilac_robot.robot.kinematics import FLANGE_TO_TCP, JOINT_LOWER_LIMITS_RAD, JOINT_UPPER_LIMITS_RAD, link_transforms, tcp_pose, tcp_transform
+from lilac_robot.robot.kinematics import (
+    FLANGE_TO_TCP,
+    JOINT_LOWER_LIMITS_RAD,
+    JOINT_UPPER_LIMITS_RAD,
+    link_transforms,
+    tcp_pose,
+    tcp_transform,
+)
 from lilac_robot.world.arm import HOME_JOINT_POSITIONS
 from lilac_robot.robot.safety import SafetyFilter
 from lilac_robot.robot.safety_limits import InvalidSafetyLimits, SafetyLimits, geometry_extent_base

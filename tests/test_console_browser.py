@@ -243,9 +243,12 @@ class ScriptedStick:
     progress (or to look at one not seen yet when this one offers little), and the gripper pressed
     when the expert's gripper differs from the one commanded. A press is made only once the last
     one has reached the robot, and the stick rests until a mode change has, so no input is ever
-    meant for a state the robot is no longer in, however late the page delivers it."""
+    meant for a state the robot is no longer in, however late the page delivers it. The stick is
+    held at `GAIN` of what the expert's twist asks for: on a busy machine the page delivers it a
+    period or two late, and at the expert's full speed the banana met the basket's rim."""
 
     MARGIN = 0.2
+    GAIN = 0.6
 
     def __init__(self) -> None:
         self.expert = ScriptedExpert("pick-banana", RATE_HZ)
@@ -278,7 +281,7 @@ class ScriptedStick:
         if (best != label and offered[best] > offered[label] + self.MARGIN) or unexplored:
             self.cycling_from = label
             return np.zeros(2), presses + ["cycle_mode"]
-        return best_joystick(self.bases[label], want, self.weights), presses
+        return self.GAIN * best_joystick(self.bases[label], want, self.weights), presses
 
 
 def test_a_pick_banana_episode_driven_from_the_page_succeeds_and_replays(console, artifacts):

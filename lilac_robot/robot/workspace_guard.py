@@ -97,11 +97,11 @@ class WorkspaceGuard:
 
     def _far_from_every_face(self, positions: np.ndarray, wrist_frames: np.ndarray, speed: float, turn_rad: float, period_s: float) -> bool:
         """No face of the shrunk box bounds this period's motion, whatever the rotation: every point
-        is farther from every face than `binding_distance` of the most it can move. No flange
-        point is farther than the reach from its TCP, and a wrist point (within its radius of its
-        link's origin) moves at most speed T plus its distance from the TCP times the turn."""
+        is farther from every face than `binding_distance` of the most it can move: a point at
+        distance r from the TCP moves at most speed T + r turn, no flange point is farther than the
+        reach from its TCP, and a wrist point lies within its radius of its link's origin."""
         step = speed * period_s
-        clearance = self._reach_m + binding_distance(step, period_s)
+        clearance = self._reach_m + binding_distance(step + self._reach_m * turn_rad, period_s)
         for position in positions.tolist():
             for p, lo, hi in zip(position, self._inner_lower_floats, self._inner_upper_floats):
                 if not lo < p - clearance or not p + clearance < hi:

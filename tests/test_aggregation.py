@@ -28,6 +28,11 @@ LILAC = [sys.executable, "-m", "lilac_robot.cli"]
 PLAN = AggregationPlan(rounds=2, rollouts_per_task=1, users=("oracle",), tasks=("pick-banana",), seed=5)
 
 
+def _aggregate_command(dataset: Path, run: Path, out: Path, *extra: str) -> list[str]:
+    """`lilac data aggregate --data dataset --run run --out out *extra` as a subprocess command."""
+    return [*LILAC, "data", "aggregate", "--data", str(dataset), "--run", str(run), "--out", str(out), *extra]
+
+
 def _runner(run: Path) -> AggregationRunner:
     phrasings = load_phrasings()
     return AggregationRunner(run, "lilac", Vocabulary({k: tuple(v) for k, v in phrasings.items()}, {}), phrasings, 10.0)
@@ -91,21 +96,7 @@ def test_bad_plans_are_refused_before_anything_is_written(
     synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path, extra: list[str], says: str
 ) -> None:
     result = subprocess.run(
-        [
-            *LILAC,
-            "data",
-            "aggregate",
-            "--data",
-            str(synthetic_dataset),
-            "--run",
-            str(synthetic_run),
-            "--out",
-            str(tmp_path / "agg"),
-            *extra,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
+        _aggregate_command(synthetic_dataset, synthetic_run, tmp_path / "agg", *extra), capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 2 and says in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "agg").exists() and list(tmp_path.iterdir()) == []
@@ -113,20 +104,7 @@ def test_bad_plans_are_refused_before_anything_is_written(
 
 def test_an_output_inside_the_input_dataset_is_refused(synthetic_dataset: Path, synthetic_run: Path) -> None:
     result = subprocess.run(
-        [
-            *LILAC,
-            "data",
-            "aggregate",
-            "--data",
-            str(synthetic_dataset),
-            "--run",
-            str(synthetic_run),
-            "--out",
-            str(synthetic_dataset / "more"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
+        _aggregate_command(synthetic_dataset, synthetic_run, synthetic_dataset / "more"), capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 2 and "inside" in result.stderr
     assert not (synthetic_dataset / "more").exists()
@@ -134,25 +112,9 @@ def test_an_output_inside_the_input_dataset_is_refused(synthetic_dataset: Path, 
 
 def test_a_killed_aggregation_leaves_nothing_that_loads(synthetic_dataset: Path, synthetic_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "agg"
-    command = [
-        *LILAC,
-        "data",
-        "aggregate",
-        "--data",
-        str(synthetic_dataset),
-        "--run",
-        str(synthetic_run),
-        "--out",
-        str(out),
-        "--rounds",
-        "2",
-        "--rollouts",
-        "3",
-        "--tasks",
-        "pick-banana",
-        "--workers",
-        "1",
-    ]
+    command = _aggregate_command(
+        synthetic_dataset, synthetic_run, out, "--rounds", "2", "--rollouts", "3", "--tasks", "pick-banana", "--workers", "1"
+    )
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not any(tmp_path.glob(".agg.*/episodes/*.hdf5")):
@@ -164,24 +126,7 @@ def test_a_killed_aggregation_leaves_nothing_that_loads(synthetic_dataset: Path,
     result = subprocess.run([*LILAC, "data", "info", str(out), "--json"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     finished = subprocess.run(
-        [
-            *LILAC,
-            "data",
-            "aggregate",
-            "--data",
-            str(synthetic_dataset),
-            "--run",
-            str(synthetic_run),
-            "--out",
-            str(out),
-            "--rounds",
-            "1",
-            "--rollouts",
-            "1",
-            "--tasks",
-            "pick-banana",
-            "--json",
-        ],
+        _aggregate_command(synthetic_dataset, synthetic_run, out, "--rounds", "1", "--rollouts", "1", "--tasks", "pick-banana", "--json"),
         capture_output=True,
         text=True,
         timeout=600,

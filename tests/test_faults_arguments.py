@@ -47,6 +47,8 @@ settings.register_profile(
 
 # -- what hypothesis draws ------------------------------------------------------------------------
 PATHS = ("empty", "nul", "a-file", "under-a-file", "dangling", "existing-dir", "proc", "missing")
+ONE_BANANA_DEMO = ("--tasks", "pick-banana", "--demos-per-task", "1", "--corrections-per-intent", "0", "--utterances-per-episode", "1")
+"""`lilac data generate` options for the smallest dataset: one pick-banana demonstration, no corrections."""
 OUT_PATHS = PATHS[:-1]
 
 
@@ -175,14 +177,7 @@ def _argv(command: str, option: str, value: str, scratch: Path, dataset: Path, r
         "generate": [
             "data",
             "generate",
-            "--tasks",
-            "pick-banana",
-            "--demos-per-task",
-            "1",
-            "--corrections-per-intent",
-            "0",
-            "--utterances-per-episode",
-            "1",
+            *ONE_BANANA_DEMO,
             "--perturb",
             "0",
             "--seed",
@@ -443,22 +438,7 @@ def test_the_lazy_plan_deals_exactly_as_the_full_one(tasks: tuple[str, ...]):
 
 
 def test_more_workers_than_jobs_are_capped_with_a_note(tmp_path: Path):
-    result = _cli(
-        "data",
-        "generate",
-        "--tasks",
-        "pick-banana",
-        "--demos-per-task",
-        "1",
-        "--corrections-per-intent",
-        "0",
-        "--utterances-per-episode",
-        "1",
-        "--workers",
-        "64",
-        "--out",
-        str(tmp_path / "d"),
-    )
+    result = _cli("data", "generate", *ONE_BANANA_DEMO, "--workers", "64", "--out", str(tmp_path / "d"))
     assert result.returncode == 0, result.stderr
     assert "starting 1 worker(s), not 64" in result.stderr
     assert len(read_episodes(tmp_path / "d")) == 1
@@ -526,25 +506,7 @@ def test_a_folder_a_starting_writer_left_is_not_called_foreign(tmp_path: Path):
 
 def test_the_loser_of_two_concurrent_generates_is_told_the_folder_is_taken(tmp_path: Path):
     out = tmp_path / "d"
-    args = [
-        sys.executable,
-        "-m",
-        "lilac_robot.cli",
-        "data",
-        "generate",
-        "--tasks",
-        "pick-banana",
-        "--demos-per-task",
-        "1",
-        "--corrections-per-intent",
-        "0",
-        "--utterances-per-episode",
-        "1",
-        "--workers",
-        "1",
-        "--out",
-        str(out),
-    ]
+    args = [sys.executable, "-m", "lilac_robot.cli", "data", "generate", *ONE_BANANA_DEMO, "--workers", "1", "--out", str(out)]
     first, second = (subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True) for _ in range(2))
     results = [(p.wait(timeout=120), p.communicate()[1]) for p in (first, second)]
     assert sorted(code for code, _ in results) == [0, 2], results

@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 
 from lilac_robot.data.lila import GRIP_MARKER, SPLIT_FOLDERS, convert_lila, read_lila
+from lilac_robot.data.lila_twin import demonstration_layout
 from lilac_robot.data.safe_pickle import load_restricted_pickle
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.kinematics import tcp_pose
 from lilac_robot.world.arm import HOME_JOINT_POSITIONS
 from lilac_robot.world.objects import TRACKED_OBJECTS
+from lilac_robot.world.scene import World
 from lilac_robot.world.tasks import TASK_SPECS
 
 
@@ -93,13 +95,18 @@ def test_hand_made_demonstrations_convert_step_for_step(tmp_path: Path):
     assert episode.metadata["grip_marker_steps"] == [3, 7]
     assert [u.text for u in episode.utterances] == ["do pick-banana number 0", "please pick-banana"]
     assert all(u.intent == "pick-banana" and u.alpha == 1.0 for u in episode.utterances)
-    # The banana waits at the grasp point, rides with the tool while closed, stays at the release point.
+    # The banana waits where the twin puts it (its estimate: the grasp point), rides with the tool
+    # while closed, and stays where it was let go; the basket stands where the twin puts the release point.
+    world = World()
+    world.reset_to_layout(demonstration_layout(episode))
     banana = episode.object_positions[:, TRACKED_OBJECTS.index("banana")]
-    np.testing.assert_allclose(banana[:3], np.broadcast_to(position[3], (3, 3)))
-    np.testing.assert_allclose(banana[3:7], position[3:7])
-    np.testing.assert_allclose(banana[7:], np.broadcast_to(position[7], (3, 3)))
+    np.testing.assert_allclose(banana[:4], np.broadcast_to(world.object_pose("banana")[0], (4, 3)))
+    np.testing.assert_allclose(banana[3:8] - banana[3], position[3:8] - position[3], atol=1e-12)
+    np.testing.assert_allclose(banana[7:], np.broadcast_to(banana[7], (3, 3)))
+    placed = episode.metadata["twin_placements"]["banana"]
+    np.testing.assert_allclose(placed[:2], position[3, :2])  # the banana's centre under the grasp point
     basket = episode.object_positions[:, TRACKED_OBJECTS.index("basket")]
-    np.testing.assert_allclose(basket, np.broadcast_to(position[7], (10, 3)))
+    np.testing.assert_allclose(basket, np.broadcast_to(world.object_pose("basket")[0], (10, 3)))
     assert episode.metadata["object_position_methods"]["basket"] == "release"
 
 

@@ -18,6 +18,8 @@ import pytest
 from lilac_robot.data.lila import convert_lila, read_lila
 from lilac_robot.data.lila_twin import demonstration_layout, twin_distribution
 from lilac_robot.data.replay import replay_episode
+from lilac_robot.models.features import episode_states, state_vector
+from lilac_robot.robot.sim import SimRobot
 from lilac_robot.world.layout import LILA_TWIN, PARKED_Z_M, PLACED_OBJECTS, Placement, sample_layout, twin_layout
 from lilac_robot.world.scene import World
 from lilac_robot.world.tasks import TASK_SPECS
@@ -134,3 +136,29 @@ def test_lila_pick_banana_demonstrations_with_consistent_markers_replay_and_unma
     unmarked = next(e for e in lila_import if e.intent == "pick-banana" and e.metadata["gripper_markers"] == "none")
     result = replay_episode(unmarked)
     assert not result.success and not result.gripper_closed and result.grasp_distance_m is None
+
+
+def test_an_imported_state_is_the_state_the_twin_observes_in_its_layout(lila_import: list) -> None:
+    """A model trained on the import meets the same object positions in the twin (parked objects too)."""
+    world = World()
+    for episode in lila_import[:: len(lila_import) // 10]:
+        world.reset_to_layout(demonstration_layout(episode))
+        world.place_arm(episode.joint_positions[0])
+        observation = SimRobot(world, control_rate_hz=episode.control_rate_hz, task=episode.intent).observe()
+        for i, name in enumerate(episode.object_names):
+            np.testing.assert_allclose(episode.object_positions[0, i], observation.object_positions_base[name], atol=1e-9)
+        recorded = episode_states(episode, state_features="tcp-log")[0]
+        twin = state_vector(observation, episode.object_names, "tcp-log")
+        np.testing.assert_allclose(recorded, twin, atol=0.05)  # the TCP by the DH model vs MuJoCo's site: < 1 mm apart
+
+
+def test_the_carried_object_still_rides_with_the_tool_in_the_twin_frame(lila_import: list) -> None:
+    episode = next(e for e in lila_import if e.intent == "pick-banana" and e.metadata["gripper_markers"] == "consistent")
+    closed = np.flatnonzero(episode.gripper_command >= 0.5)
+    grasp, release = int(closed[0]), int(closed[-1]) + 1
+    banana = episode.object_positions[:, episode.object_names.index("banana")]
+    np.testing.assert_allclose(
+        banana[grasp:release] - banana[grasp], episode.ee_position[grasp:release] - episode.ee_position[grasp], atol=1e-12
+    )
+    np.testing.assert_allclose(banana[:grasp], np.broadcast_to(banana[0], (grasp, 3)))
+    assert np.linalg.norm(episode.ee_position[release - 1] - episode.ee_position[grasp]) > 0.1  # it was carried somewhere

@@ -21,7 +21,9 @@ Conversion to an `Episode` (base frame of LILA's Panda, SI units):
   `OPEN_WIDTH_M` when open and `CLOSED_WIDTH_M` when closed;
 - TCP pose by the project's forward kinematics (`robot.kinematics.tcp_pose`), ee-delta actions
   from consecutive poses (`data.actions`);
-- object positions estimated from grasp, release and pour points (`data.lila_objects`);
+- object positions estimated from grasp, release and pour points (`data.lila_objects`), then
+  moved into the frame of the simulated twin of the demonstration's workspace
+  (`data.lila_twin.in_twin_frame`: where the twin's objects are, as the simulation reports them);
 - every crowd-sourced sentence becomes an utterance with intent = the task id (alpha 1).
 """
 
@@ -39,12 +41,14 @@ import numpy as np
 from lilac_robot.data.actions import canonical_quaternions, ee_delta_actions, joint_delta_actions
 from lilac_robot.data.episode import Episode, make_utterance
 from lilac_robot.data.lila_objects import estimated_object_positions
+from lilac_robot.data.lila_twin import in_twin_frame
 from lilac_robot.data.safe_pickle import load_restricted_pickle
 from lilac_robot.errors import UserInputError
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.base import ARM_DOF
 from lilac_robot.robot.kinematics import tcp_pose
 from lilac_robot.world.objects import TRACKED_OBJECTS
+from lilac_robot.world.scene import World
 
 SPLIT_FOLDERS: Final[dict[str, str]] = {"lila": "lila-demonstrations-mturk", "il": "il-demonstrations-mturk"}
 GRIP_MARKER: Final[str] = "<GRIP>"
@@ -197,7 +201,8 @@ def _marker_quality(demo: LilaDemo, detected_grasp: int | None, accepted_grasp: 
 
 
 def convert_lila(demos: Sequence[LilaDemo], object_names: tuple[str, ...] = TRACKED_OBJECTS) -> list[Episode]:
-    """Episodes for raw demonstrations (objects missing from a demonstration take the import mean)."""
+    """Episodes for raw demonstrations (objects missing from a demonstration take the import median),
+    objects in the twin's frame."""
     poses = [tcp_pose(demo.states[:, :ARM_DOF]) for demo in demos]
     estimates = estimated_object_positions(
         [demo.task for demo in demos], [p for p, _ in poses], [q for _, q in poses], [demo.gripper_closed for demo in demos], object_names
@@ -235,4 +240,5 @@ def convert_lila(demos: Sequence[LilaDemo], object_names: tuple[str, ...] = TRAC
         )
         episode.validate(where=f"{demo.source_file} demonstration {demo.demo_id}")
         episodes.append(episode)
-    return episodes
+    world = World()
+    return [in_twin_frame(episode, world) for episode in episodes]

@@ -19,6 +19,18 @@ A bottom below the table top is put on the table (z = 0): the estimates cannot t
 lower than the table. Targets' yaws are not observed (0). Objects the task does not involve are
 parked (`world.layout.twin_layout`).
 
+States in the twin's frame. A model sees objects as the simulation reports them (`World.object_pose`:
+each body's origin), so an import's object positions are moved into that frame
+(`in_twin_frame`): object i's whole trajectory shifts by the constant p_i - e_i(0), with p_i
+its body's position in the demonstration's twin layout and e_i(0) its estimate at step 0 (the
+carried object's grasp point, the target's release or pour point, a parked object's import
+median). The carried object still rides with the tool between grasp and release, so the
+shift keeps its motion and only changes the point that is tracked. Without it a model trained on
+the import met, in the twin, objects 2-12 cm (task objects) and 1.1-1.5 m (parked ones) from where
+its training states had them, and its spaces delivered 40 % of the recorded motion on the
+recorded joint path instead of 84-94 %. The placements are kept in the episode's metadata
+(`twin_placements`), since step 0 no longer holds the estimates.
+
 Error. `estimate_errors` runs the same estimation on generated demonstrations, whose true layout
 is known, and reports how far each placement lands from the truth; docs/dataset-format.md gives
 the figures. That measures the estimator against the simulation's expert, whose grasps this
@@ -27,6 +39,7 @@ inversion assumes; a person's grasp on the real objects differs by up to half an
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Final
@@ -39,6 +52,7 @@ from lilac_robot.data.lila_objects import estimated_object_positions
 from lilac_robot.world import objects, rotations
 from lilac_robot.world.layout import PLACED_OBJECTS, Layout, Placement, sample_layout, twin_layout
 from lilac_robot.world.marbles import settled_cup_contents
+from lilac_robot.world.scene import World
 from lilac_robot.world.tasks import TASK_SPECS
 
 POUR_RIM_BELOW_TCP_M: Final[float] = (
@@ -108,9 +122,26 @@ def twin_placements(
 
 
 def demonstration_layout(episode: Episode) -> Layout:
-    """The twin layout of one imported LILA demonstration (`lila` condition, its task's objects placed)."""
+    """The twin layout of one imported LILA demonstration (`lila` condition, its task's objects placed):
+    its `twin_placements` metadata (x m, y m, yaw rad, z m per object), or, for an episode still in the
+    estimates' frame, the placements computed from them."""
+    stored = episode.metadata.get("twin_placements")
+    if isinstance(stored, dict):
+        return twin_layout(episode.intent, {str(name): Placement(*map(float, values)) for name, values in stored.items()})
     placements = twin_placements(episode.intent, episode.object_positions[0], episode.object_names, episode.ee_position, episode.ee_quat)
     return twin_layout(episode.intent, placements)
+
+
+def in_twin_frame(episode: Episode, world: World) -> Episode:
+    """`episode` (an import, objects at their estimates) with its object positions in the twin's
+    frame, as `World.object_pose` reports them in its demonstration layout (module docstring), and
+    that layout's placements in `metadata["twin_placements"]`. `world` is any World (it is reset)."""
+    layout = demonstration_layout(episode)
+    world.reset_to_layout(layout)
+    observed = np.array([world.object_pose(name)[0] for name in episode.object_names])
+    positions = episode.object_positions + (observed - episode.object_positions[0])[None, :, :]
+    placed = {name: [p.x, p.y, p.yaw, p.z] for name, p in layout.placements.items() if p.z >= 0.0}
+    return dataclasses.replace(episode, object_positions=positions, metadata={**episode.metadata, "twin_placements": placed})
 
 
 def _wrapped_half_turn_deg(angles_rad: np.ndarray, centre_rad: float) -> np.ndarray:

@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 from lilac_robot.cli._common import parse_tasks, path_argument, require_seed
+from lilac_robot.cli._data_merge import register_merge
 from lilac_robot.errors import UserInputError
 
 PLAN_OPTIONS = ("tasks", "demos_per_task", "corrections_per_intent", "utterances_per_episode", "perturb", "seed", "condition")
@@ -41,7 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--condition",
         default=None,
         help="scene layouts: nominal (random within the documented ranges; default), "
-        "fixed (one arrangement put back roughly, as in the LILA and LILAC studies) or shifted",
+        "fixed (one arrangement put back roughly, as in the LILA and LILAC studies), shifted, "
+        "or lila (the twin of the LILA workspace)",
     )
     generate.add_argument(
         "--workers", type=int, default=None, help="parallel processes (default: number of CPUs; at most one per job and CPU)"
@@ -139,6 +141,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     twin.add_argument("path", type=path_argument, metavar="DATASET", help="a dataset folder")
     twin.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     twin.set_defaults(handler=_twin)
+
+    register_merge(commands)
 
     info = commands.add_parser("info", help="episodes per intent, steps, utterances and action statistics")
     info.add_argument("path", type=path_argument, help="a dataset folder (or one episode file)")

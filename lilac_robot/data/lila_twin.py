@@ -27,8 +27,8 @@ carried object's grasp point, the target's release or pour point, a parked objec
 median). The carried object still rides with the tool between grasp and release, so the
 shift keeps its motion and only changes the point that is tracked. Without it a model trained on
 the import met, in the twin, objects 2-12 cm (task objects) and 1.1-1.5 m (parked ones) from where
-its training states had them, and its spaces delivered 40 % of the recorded motion on the
-recorded joint path instead of 84-94 %. The placements are kept in the episode's metadata
+its training states had them, and its spaces delivered 38-42 % of the recorded motion on the
+recorded joint path instead of 83-94 %. The placements are kept in the episode's metadata
 (`twin_placements`), since step 0 no longer holds the estimates.
 
 Error. `estimate_errors` runs the same estimation on generated demonstrations, whose true layout

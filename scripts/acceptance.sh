@@ -28,6 +28,20 @@ mkdir -p "$out"
 start=$(date +%s)
 stage() { echo "$1: $(( $(date +%s) - start )) s since start"; }
 
+# Each training runs on one thread (lilac train --threads 1, deterministic), so the models train side by side,
+# one per CPU: the same runs, byte for byte, in less time.
+train_models() {  # train_models DATA RUNS_DIR MODEL...
+    local data="$1" runs="$2"; shift 2
+    local cpus pids=()
+    cpus=$(nproc)
+    for model in "$@"; do
+        "$lilac" train --model "$model" --data "$data" --out "$runs/$model" --quiet > /dev/null &
+        pids+=($!)
+        if (( ${#pids[@]} >= cpus )); then wait "${pids[0]}"; pids=("${pids[@]:1}"); fi
+    done
+    for pid in "${pids[@]}"; do wait "$pid"; done
+}
+
 # data -> LILA -> aggregation rounds -> the same aggregated data for every model
 pipeline() {  # pipeline CONDITION DIR MODEL...
     local condition="$1" dir="$2"; shift 2
@@ -35,9 +49,7 @@ pipeline() {  # pipeline CONDITION DIR MODEL...
     "$lilac" train --model lila --data "$dir/demos" --out "$dir/demo-runs/lila" --quiet > /dev/null
     "$lilac" data aggregate --data "$dir/demos" --run "$dir/demo-runs/lila" --condition "$condition" --rounds "$rounds" \
         --rollouts "$rollouts" --users oracle,population --workers 2 --out "$dir/data"
-    for model in "$@"; do
-        "$lilac" train --model "$model" --data "$dir/data" --out "$dir/runs/$model" --quiet > /dev/null
-    done
+    train_models "$dir/data" "$dir/runs" "$@"
 }
 
 pipeline nominal "$out" lilac lila nolang imitation

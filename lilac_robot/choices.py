@@ -20,5 +20,7 @@ STATE_FEATURES: Final[tuple[str, ...]] = ("absolute", "tcp-relative", "tcp-log")
 DEFAULT_STATE_FEATURES: Final[str] = "tcp-log"
 UTTERANCE_PAIRINGS: Final[tuple[str, ...]] = ("intent", "episode")
 """Which utterances a training step is paired with (`models.samples`)."""
+EPISODE_KINDS: Final[tuple[str, ...]] = ("task", "correction", "in-between", "aggregated")
+"""An episode's `metadata.kind` (docs/dataset-format.md): what `lilac data merge` selects by."""
 DEFAULT_ENCODER: Final[str] = "all-MiniLM-L6-v2"
 """The bundled sentence encoder (`language.encoder`)."""

@@ -80,6 +80,11 @@ def intent_kind(intent: str) -> IntentKind:
     raise KeyError(f"unknown intent id {intent!r}; valid ids are: {', '.join(INTENT_IDS)}")
 
 
+def episode_kind_of(intent: str) -> str:
+    """The `metadata.kind` of a demonstration of `intent`: `task` for a task id, else its intent kind."""
+    return "task" if intent in TASK_IDS else intent_kind(intent)
+
+
 def alpha_label(intent: str) -> float:
     """The gate value an intent is labelled with: 1 instruction, 0.5 in-between, 0 correction."""
     return ALPHA_BY_KIND[intent_kind(intent)]

@@ -48,6 +48,19 @@ def test_merge_keeps_every_episode_of_a_source_and_only_the_asked_kinds_of_anoth
     assert report["episodes"] == len(merged) and [s["episodes"] for s in report["sources"]] == [len(a), len(b_corrections)]
 
 
+def test_aggregated_rollouts_merge_by_default_and_by_their_kind(tmp_path: Path) -> None:
+    episodes = synthetic_episodes(seed=3, per_task=1, per_correction=0, steps=8)
+    rollout = dataclasses.replace(episodes[0], metadata={"kind": "aggregated", "labels": "expert"})
+    with EpisodeWriter(tmp_path / "agg", rollout.object_names) as writer:
+        writer.write(episodes[1])
+        writer.write(rollout)
+    everything = _lilac("merge", str(tmp_path / "agg"), "--out", str(tmp_path / "all"))
+    only = _lilac("merge", f"{tmp_path / 'agg'}:aggregated", "--out", str(tmp_path / "only"))
+    assert everything.returncode == 0 and only.returncode == 0, everything.stderr + only.stderr
+    assert [episode_kind(e) for e in read_episodes(tmp_path / "all")] == ["task", "aggregated"]
+    assert [episode_kind(e) for e in read_episodes(tmp_path / "only")] == ["aggregated"]
+
+
 @pytest.mark.parametrize(
     "case, message",
     [

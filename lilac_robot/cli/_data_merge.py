@@ -6,9 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from lilac_robot.choices import EPISODE_KINDS
 from lilac_robot.cli._common import path_argument
-
-KIND_NAMES = ("task", "correction", "in-between")  # data.merge.EPISODE_KINDS, without importing numpy at start-up
 
 
 def register_merge(commands: argparse._SubParsersAction) -> None:
@@ -21,7 +20,7 @@ def register_merge(commands: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="SRC[:KINDS]",
         help="a dataset folder, optionally followed by ':' and the comma-separated episode kinds to take from it "
-        f"({', '.join(KIND_NAMES)}; default: all), e.g. data/twin:correction",
+        f"({', '.join(EPISODE_KINDS)}; default: all), e.g. data/twin:correction",
     )
     merge.add_argument("--out", type=path_argument, required=True, help="new dataset folder to write")
     merge.add_argument("--json", action="store_true", help="print the report as one JSON object")
@@ -32,9 +31,9 @@ def parse_source(text: str) -> tuple[Path, frozenset[str]]:
     """'PATH' or 'PATH:KIND,KIND' -> (PATH, kinds); a suffix that names no kinds is part of the path."""
     path, sep, suffix = text.rpartition(":")
     kinds = frozenset(k.strip() for k in suffix.split(",") if k.strip())
-    if sep and kinds and kinds <= set(KIND_NAMES):
+    if sep and kinds and kinds <= set(EPISODE_KINDS):
         return Path(path), kinds
-    return Path(text), frozenset(KIND_NAMES)
+    return Path(text), frozenset(EPISODE_KINDS)
 
 
 def _merge(args: argparse.Namespace) -> int:

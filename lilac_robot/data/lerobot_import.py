@@ -49,7 +49,7 @@ from lilac_robot.data.episode import Episode, Utterance, make_utterance
 from lilac_robot.data.lila import CLOSED_WIDTH_M, OPEN_WIDTH_M
 from lilac_robot.data.lila_objects import estimate_objects, fallback_positions, object_trajectories, reference_positions, reject_outliers
 from lilac_robot.errors import UserInputError
-from lilac_robot.intents import INTENT_IDS, TASK_IDS, intent_kind
+from lilac_robot.intents import INTENT_IDS, TASK_IDS, episode_kind_of
 from lilac_robot.robot.kinematics import tcp_pose
 from lilac_robot.world.objects import TRACKED_OBJECTS
 from lilac_robot.world.arm import gripper_closed
@@ -294,7 +294,7 @@ def _convert(raws: Sequence[_RawEpisode], info: Mapping[str, Any], options: Impo
             json.loads(raw.lilac["lilac/metadata"])
             if raw.lilac.get("lilac/metadata")
             else {
-                "kind": "task" if intent in TASK_IDS else intent_kind(intent),
+                "kind": episode_kind_of(intent),
                 "lerobot_episode_index": raw.index,
                 "lerobot_task": raw.task,
             }

@@ -5,7 +5,7 @@ plus corrections generated in the simulated twin of their workspace.
 Every source must be a complete dataset tracking the same objects in the same order, recorded at
 one control rate (a model's actions are displacements per control step, so rates cannot mix).
 Episodes are copied in source order, each source's in its write order, keeping only the episode
-kinds asked for (`metadata.kind`: `task`, `correction`, `in-between`). The output folder is staged
+kinds asked for (`metadata.kind`, `choices.EPISODE_KINDS`). The output folder is staged
 and appears whole or not at all.
 """
 
@@ -13,24 +13,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Any
 
+from lilac_robot.choices import EPISODE_KINDS
 from lilac_robot.data.dataset import DATASET_KIND, EpisodeWriter, is_complete, iter_episodes, read_manifest
 from lilac_robot.data.episode import Episode
 from lilac_robot.errors import UserInputError
 from lilac_robot.folders import atomic_directory, check_output_folder
-from lilac_robot.intents import intent_kind
-
-EPISODE_KINDS: Final[tuple[str, ...]] = ("task", "correction", "in-between")
+from lilac_robot.intents import episode_kind_of
 
 
 def episode_kind(episode: Episode) -> str:
-    """An episode's kind: `metadata.kind`, else what its intent is (a task id: `task`)."""
+    """An episode's kind: `metadata.kind`, else that of a demonstration of its intent."""
     recorded = episode.metadata.get("kind")
-    if recorded:
-        return str(recorded)
-    kind = intent_kind(episode.intent)
-    return "task" if kind == "instruction" else kind
+    return str(recorded) if recorded else episode_kind_of(episode.intent)
 
 
 def merge_datasets(sources: Sequence[tuple[Path, frozenset[str]]], out_dir: Path) -> dict[str, Any]:

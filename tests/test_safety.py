@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation
@@ -234,9 +234,13 @@ def test_safe_commands_pass_unchanged(linear: np.ndarray, angular: np.ndarray, g
     linear=hnp.arrays(np.float64, 3, elements=st.floats(-1e6, 1e6)),
     angular=hnp.arrays(np.float64, 3, elements=st.floats(-1e6, 1e6)),
 )
+@example(linear=np.array([-1.0, 0.0, 0.0]), angular=np.array([0.0, -1.0, 0.0]))  # braked by the default box's back face
 def test_speed_is_scaled_down_keeping_direction(linear: np.ndarray, angular: np.ndarray) -> None:
-    robot = RecordingRobot(control_rate_hz=1000.0)  # the box is > 0.25 m/s * 1 ms from the centre
-    SafetyFilter(robot).command(np.concatenate([linear, angular]), 0.0)
+    # A box 5 m away on every side: no workspace bound (not even braking at 0.5 m/s^2 from 1 m/s,
+    # which the default box's faces 0.15-0.2 m from the hand can impose on a turning hand) shortens the twist.
+    limits = SafetyLimits(workspace_min_base=(-5.0, -5.0, -5.0), workspace_max_base=(5.0, 5.0, 5.0))
+    robot = RecordingRobot(control_rate_hz=1000.0)
+    SafetyFilter(robot, limits).command(np.concatenate([linear, angular]), 0.0)
     sent = robot.received[-1][0]
     for requested, forwarded, limit in ((linear, sent[:3], 0.25), (angular, sent[3:], 1.0)):
         if np.linalg.norm(requested) <= limit:

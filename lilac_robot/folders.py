@@ -23,6 +23,10 @@ there first wins and the loser is told so); RENAME_EXCHANGE swaps a replaced fol
 TARGET is at every moment either the old complete folder or the new one. The old one then sits at
 the staging path with a held lock (deleted at once, or by the next writer if this one is killed).
 Where the kernel lacks renameat2 the folder is renamed in two steps instead.
+
+Reading. A staging folder holds a lock file and no marker until its commit; `require_committed`
+refuses it to every reader but the process writing it (its writer reads what it has staged), so
+the output of a writer still running, or killed, never loads as valid even when named explicitly.
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ STAGING_SUFFIX: Final[str] = ".tmp"
 _RENAME_NOREPLACE: Final[int] = 1
 _RENAME_EXCHANGE: Final[int] = 2
 _AT_FDCWD: Final[int] = -100
+_STAGING_HELD: set[Path] = set()  # the staging folders this process is writing (resolved)
 
 
 def require_outside(output: Path, inputs: Iterable[Path], what: str = "output") -> None:
@@ -132,6 +137,17 @@ def check_output_folder(
                 f"{target} cannot be replaced: {reason}; it was left untouched, so choose another output folder or remove it yourself"
             )
     require_writable_parent(target)
+
+
+def require_committed(folder: Path) -> None:
+    """`UserInputError` if `folder` is a staging folder (lock file, no marker) another process is writing
+    or left behind when it was stopped; the process writing it may read it (module docstring, "Reading")."""
+    folder = Path(folder)
+    if (folder / STAGING_LOCK).exists() and not (folder / MARKER_FILE).exists() and folder.resolve() not in _STAGING_HELD:
+        raise UserInputError(
+            f"{folder} is the unfinished output of a lilac-robot command that is still running or was stopped; "
+            "point at the finished folder instead (the stopped command's leftovers go at the next write beside it)"
+        )
 
 
 def _renameat2(source: Path, destination: Path, flags: int) -> bool:
@@ -241,12 +257,14 @@ def atomic_directory(
     remove_stale_staging(parent)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=STAGING_SUFFIX, dir=parent))
     lock = _create_locked(staging)
+    _STAGING_HELD.add(staging.resolve())
     try:
         yield staging
         _write_marker(staging, kind)
         _commit(staging, target, kind, legacy, replace)
         fsync_directory(parent)
     finally:
+        _STAGING_HELD.discard(staging.resolve())
         shutil.rmtree(staging, ignore_errors=True)
         os.close(lock)
 

@@ -18,8 +18,9 @@ import pytest
 
 from lilac_robot.data.dataset import episode_files, is_complete, read_episodes, read_manifest
 from lilac_robot.data.generate import resume_dataset
+from lilac_robot.errors import UserInputError
 from lilac_robot.folders import atomic_directory
-from lilac_robot.models.runs import load_run
+from lilac_robot.models.runs import load_run, read_config
 from lilac_robot.models.training import TrainConfig, train
 from test_dataset import assert_same
 
@@ -132,6 +133,10 @@ def test_killed_train_never_leaves_a_run_and_never_costs_the_one_it_replaces(syn
     assert _files(runs / "lilac") == before, "the run --force would have replaced is intact, and no other run appeared"
     load_run(runs / "lilac")
     assert _staging(runs, "lilac"), "the killed run stays hidden in its staging folder"
+    with pytest.raises(UserInputError, match="unfinished output"):
+        load_run(_staging(runs, "lilac")[0])  # ... where it does not load, even when named
+    with pytest.raises(UserInputError, match="unfinished output"):
+        read_config(_staging(runs, "lilac")[0])  # nor does its config, which eval reads to name a run's kind
     with atomic_directory(runs / "next", "run"):  # the next start in that folder
         pass
     assert sorted(p.name for p in runs.iterdir()) == ["lilac", "next"]
@@ -145,6 +150,12 @@ def test_killed_import_lila_leaves_nothing_that_loads_and_the_next_import_cleans
     if killed:
         assert not out.exists()
         assert _staging(tmp_path, "lila")
+        with pytest.raises(UserInputError, match="unfinished output"):
+            read_manifest(_staging(tmp_path, "lila")[0])
+        info = subprocess.run(
+            [sys.executable, "-m", "lilac_robot.cli", "data", "info", str(_staging(tmp_path, "lila")[0])], capture_output=True, text=True
+        )
+        assert info.returncode == 2 and "unfinished output" in info.stderr, info.stderr
     else:
         assert len(read_episodes(out)) == 225  # it finished first: a whole dataset
     second = subprocess.run(

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from lilac_robot.errors import UserInputError
-from lilac_robot.folders import MARKER_FILE, STAGING_LOCK, atomic_directory, make_new_folder
+from lilac_robot.folders import MARKER_FILE, STAGING_LOCK, atomic_directory, make_new_folder, require_committed
 
 
 def _write(folder: Path, **files: str) -> None:
@@ -184,3 +184,23 @@ def test_a_killed_writers_staging_folder_is_removed_by_the_next_writer_and_a_liv
         _write(mine, b="2")
     assert not staging.exists() and foreign.is_dir()
     assert sorted(p.name for p in tmp_path.iterdir()) == [".notes.tmp", "second", "third"]
+
+
+def test_a_staging_folder_is_refused_to_every_reader_but_its_own_writer(tmp_path: Path):
+    holder = subprocess.Popen([sys.executable, "-c", _HOLDER, str(tmp_path / "first")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None
+        staging = Path(holder.stdout.readline().strip())
+        with pytest.raises(UserInputError, match="unfinished output"):
+            require_committed(staging)  # another process is still writing it
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait(timeout=30)
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
+    with pytest.raises(UserInputError, match="unfinished output"):
+        require_committed(staging)  # its writer was killed
+    with atomic_directory(tmp_path / "second", "run") as mine:
+        require_committed(mine)  # the writer reads what it has staged
+    require_committed(tmp_path / "second")
+    assert not staging.exists(), "and that writer's start removed the killed one's leftovers"

@@ -27,7 +27,7 @@ from lilac_robot import __version__
 from lilac_robot.data.episode import Episode
 from lilac_robot.data.episode_file import FORMAT_NAME, SCHEMA_VERSION, check_schema_version, read_episode_file, write_episode_file
 from lilac_robot.errors import UserInputError
-from lilac_robot.folders import STAGING_LOCK
+from lilac_robot.folders import STAGING_LOCK, require_committed
 from lilac_robot.io import fsync_directory, require_writable_parent, write_json_atomic
 from lilac_robot.versions import warn_if_newer
 
@@ -39,6 +39,7 @@ DATASET_KIND = "dataset"  # the output kind of a dataset written whole (`folders
 
 def read_manifest(dataset_dir: Path) -> dict[str, Any]:
     """The parsed `dataset.json` of `dataset_dir`, schema-checked; `UserInputError` if absent or invalid."""
+    require_committed(dataset_dir)
     manifest_path = Path(dataset_dir) / MANIFEST_NAME
     if not manifest_path.is_file():
         raise UserInputError(f"{dataset_dir} has no {MANIFEST_NAME}; point at a dataset folder written by lilac data")

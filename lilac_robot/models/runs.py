@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from lilac_robot.errors import UserInputError
+from lilac_robot.folders import require_committed
 from lilac_robot.io import write_bytes_atomic, write_json_atomic
 from lilac_robot.language.encoder import DEFAULT_ENCODER
 from lilac_robot.language.exemplars import EMBEDDINGS_FILE, INDEX_FILE, ExemplarIndex
@@ -127,6 +128,7 @@ def write_run(
 def read_config(run_dir: Path) -> dict[str, Any]:
     """config.json of a run, with its format, schema version and model kind checked."""
     run_dir = Path(run_dir)
+    require_committed(run_dir)
     path = run_dir / CONFIG_FILE
     if not path.is_file():
         raise UserInputError(f"{run_dir} is not a run directory (no {CONFIG_FILE}); give the --out folder of lilac train")

@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             required=required,
             default=None if required else setting.default,
             choices=setting.metadata["choices"],
-            help="; ".join(part for part in (setting.metadata["help"], default) if part),
+            help="; ".join(part for part in (setting.metadata["help"], default) if part).replace("%", "%%"),  # argparse formats help with %
         )
     parser.add_argument(
         "--force",

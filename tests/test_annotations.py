@@ -13,6 +13,7 @@ from lilac_robot.errors import UserInputError
 from lilac_robot.intents import INTENT_IDS, TASK_IDS, alpha_label
 
 VOCABULARY = Path(__file__).resolve().parents[1] / "lilac_robot" / "users" / "vocabulary.json"
+HELDOUT_VOCABULARY = Path(__file__).resolve().parents[1] / "docs" / "results" / "heldout_vocabulary.json"
 
 
 def test_every_intent_has_enough_distinct_phrasings():
@@ -46,6 +47,18 @@ def test_evaluation_vocabulary_is_disjoint_from_training_and_covers_every_intent
         assert len(texts) >= 3, task
         assert not [t for t in texts if normalize_phrasing(t) in training], task
     assert set(vocabulary) == set(INTENT_IDS) | {"ambiguous"}
+
+
+def test_the_heldout_paraphrases_of_results_md_share_no_sentence_with_training_or_the_default_vocabulary():
+    """docs/results.md evaluates with docs/results/heldout_vocabulary.json as the unseen paraphrases."""
+    heldout = json.loads(HELDOUT_VOCABULARY.read_text())
+    assert set(heldout) == set(INTENT_IDS) | {"ambiguous"}
+    sentences = [t for intent in INTENT_IDS for t in heldout[intent]] + [t for texts in heldout["ambiguous"].values() for t in texts]
+    default = json.loads(VOCABULARY.read_text())
+    known = {normalize_phrasing(t) for texts in load_phrasings().values() for t in texts}
+    known |= {normalize_phrasing(t) for intent in INTENT_IDS for t in default[intent]}
+    known |= {normalize_phrasing(t) for texts in default["ambiguous"].values() for t in texts}
+    assert len(sentences) >= 90 and not [t for t in sentences if normalize_phrasing(t) in known]
 
 
 def test_training_phrasings_are_not_lila_crowd_sentences(lila_dir: Path):

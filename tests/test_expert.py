@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from lilac_robot.data.expert import ScriptedExpert
+from lilac_robot.data.expert_geometry import pour_frame, pour_place_tolerance
 from lilac_robot.intents import TASK_IDS
 from lilac_robot.robot.sim import SimRobot
 from lilac_robot.teleop.expert_session import rollout
 from lilac_robot.world import objects
 from lilac_robot.world.scene import World
-from lilac_robot.world.tasks import marbles_inside, marbles_poured, tilt_rad
+from lilac_robot.world.tasks import TASK_SPECS, marbles_inside, marbles_poured, tilt_rad
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +110,39 @@ def test_pour_tilts_the_cup_and_lifting_never_alternates_with_transport(world: W
     starts = [phase for i, phase in enumerate(phases) if i == 0 or phase != phases[i - 1]]
     assert starts.count("lift") == 1 and starts.count("transport") == 1, starts
     assert starts.index("tilt") > starts.index("lower") > starts.index("transport")
+
+
+@pytest.mark.parametrize(("task_id", "tilts"), [("pour-cereal", True), ("pour-coffee", False)])
+def test_the_pour_starts_within_the_targets_room_when_the_cup_stops_short(world: World, task_id: str, tilts: bool) -> None:
+    """A person's cup stopping 1.5 cm sideways off its pour place: over the bowl (2 cm of tolerance,
+    `pour_place_tolerance`) the expert tilts and the marbles land in the bowl; over the mug (1 cm) it keeps
+    bringing the cup closer (the commands that would are not executed here), so it never tilts."""
+    robot = SimRobot(world, task=task_id)
+    observation = robot.reset(3)
+    expert = ScriptedExpert(task_id)
+    expert.reset(observation)
+    target_name = TASK_SPECS[task_id].target
+    for _ in range(int(25 * expert.control_rate_hz)):
+        command = expert.act(observation)
+        twist = np.array(command.twist_base, dtype=float)
+        frame = pour_frame(task_id, observation)
+        place = frame.edge_target - objects.CUP.outer_radius * frame.direction
+        offset = np.asarray(observation.object_positions_base["cup"])[:2] - place[:2]
+        if expert.phase == "lower" and np.linalg.norm(offset) <= 0.015:
+            twist[:2] -= min(0.0, float(twist[:2] @ offset)) * offset / float(offset @ offset)  # no closer sideways
+        robot.command(twist, command.gripper)
+        observation = robot.observe()
+        if robot.task.status.done or expert.phase == "tilt":
+            break
+    assert (expert.phase == "tilt") == tilts, expert.phase
+    assert pour_place_tolerance(task_id) == pytest.approx(0.02 if task_id == "pour-cereal" else 0.01)
+    if tilts:
+        while not robot.task.status.done:
+            command = expert.act(observation)
+            robot.command(command.twist_base, command.gripper)
+            observation = robot.observe()
+        assert robot.task.status.success, robot.task.status.failure_cause
+        assert marbles_poured(world, target_name, objects.BOWL).mean() >= 0.6
 
 
 def test_unknown_task_is_rejected() -> None:

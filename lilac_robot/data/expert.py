@@ -44,7 +44,9 @@ Speed goes from `V_MAX` far above the target to `V_FINE` near it.
 * Placements (`_carry`, `expert_geometry.place_target`). The carried object's origin goes to its target within a
   tolerance of what the task's success check allows, at any yaw (the banana anywhere within 3 cm of
   the basket's centre, the basket and the bowl within 3 cm of the tray's reachable centre, the cup
-  within 1 cm of its pour pose); apex = `PLACE_CLEARANCE_M` above the target's rim or walls; cap =
+  sideways within `pour_place_tolerance` of its pour pose: half the room between the pour edge's
+  target and the target's near inner wall, 2 cm over the bowl, 1 cm over the mug, and within
+  `POUR_START_HEIGHT_M` in height); apex = `PLACE_CLEARANCE_M` above the target's rim or walls; cap =
   the carry height. A just-grasped object is lifted straight up first.
 
 Control law. Target TCP pose (p*, q*) per phase; twist v = clip(K_LIN (p* - p), V_MAX),
@@ -93,6 +95,7 @@ from lilac_robot.data.expert_geometry import (
     place_target,
     placed,
     pour_frame,
+    pour_place_tolerance,
     straddles,
     wrap_half_turn,
 )
@@ -117,8 +120,7 @@ CARRY_BOTTOM_Z_M: Final[float] = 0.20  # carried objects' bottoms clear the bowl
 LIFT_START_BELOW_M: Final[float] = 0.04  # start lifting when this far below carry height ...
 LIFT_END_BELOW_M: Final[float] = 0.01  # ... and keep lifting until this close to it
 RELEASE_HEIGHT_M: Final[float] = 0.005  # a carried object is released within this of its target height
-POUR_PLACE_TOLERANCE_M: Final[float] = 0.01  # the upright cup's place before the pour, sideways ...
-POUR_START_HEIGHT_M: Final[float] = 0.015  # ... and in height: the tilt itself then holds the pour edge at its target
+POUR_START_HEIGHT_M: Final[float] = 0.015  # the upright cup's place before the pour, in height (sideways: pour_place_tolerance)
 OPEN_WIDTH_M: Final[float] = 0.075
 CLOSING_DRIFT_M: Final[float] = 0.015  # once closing, keep on within these
 CLOSING_YAW_DRIFT_RAD: Final[float] = 0.15
@@ -319,7 +321,7 @@ class ScriptedExpert:
             cup_target = frame.edge_target - objects.CUP.outer_radius * frame.direction
             cup_target[2] -= objects.CUP.height
             carrying = self._carry(
-                obs, cup_target, self._upright_hand(obs, frame), POUR_PLACE_TOLERANCE_M, PLACE_CLEARANCE_M, POUR_START_HEIGHT_M
+                obs, cup_target, self._upright_hand(obs, frame), pour_place_tolerance(self.task_id), PLACE_CLEARANCE_M, POUR_START_HEIGHT_M
             )
             if carrying is not None:
                 return carrying

@@ -36,6 +36,7 @@ BOWL_GRASP_BELOW_RIM_M: Final[float] = 0.012  # the grasp on the bowl's wall, be
 CUP_GRASP_BELOW_RIM_M: Final[float] = 0.02  # the grasp around the cup's body, below its rim
 POUR_BOTTOM_CLEARANCE_M: Final[float] = 0.02  # upright cup's bottom above the target's rim at the pour pose
 POUR_EDGE_BEFORE_CENTRE_M: Final[float] = 0.03  # pour edge short of the target's centre (marbles fly on along d)
+MIN_POUR_PLACE_TOLERANCE_M: Final[float] = 0.01  # the upright cup's place before the pour, sideways, at the least
 POUR_EDGE_ABOVE_RIM_M: Final[float] = 0.05  # tilted past ~70 degrees: the hand hangs this low below the edge
 POUR_WRIST_ALONG_M: Final[float] = 0.20  # tilted to the pour angle, the wrist (link 7) is this far along d from the target ...
 POUR_WRIST_BELOW_EDGE_M: Final[float] = 0.10  # ... and reaches this far below the pour edge
@@ -151,6 +152,15 @@ def pour_frame(task_id: str, obs: Observation) -> PourFrame:
     edge_target = target - POUR_EDGE_BEFORE_CENTRE_M * direction
     edge_target[2] = target[2] + shape.height + edge_height_above_rim(tilt)
     return PourFrame(direction, axis, tilt, edge, edge_target)
+
+
+def pour_place_tolerance(task_id: str) -> float:
+    """How far sideways (m) the upright cup may stand off its pour place when the tilt starts: half the
+    room between the pour edge's target and the target's near inner wall, (r_inner - `POUR_EDGE_BEFORE_CENTRE_M`) / 2,
+    and at least `MIN_POUR_PLACE_TOLERANCE_M` (the tilt's edge servo takes up the rest: bowl 2 cm, mug 1 cm)."""
+    container = TASK_SPECS[task_id].target_container
+    assert container is not None, f"{task_id} is not a pour task"
+    return max(MIN_POUR_PLACE_TOLERANCE_M, (container[1].inner_radius - POUR_EDGE_BEFORE_CENTRE_M) / 2)
 
 
 def wrist_clearance(obs: Observation, target_name: str, wrist: np.ndarray, wrist_bottom_z: float) -> float:

@@ -1,6 +1,8 @@
 import argparse
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 from lilac_robot.cli import build_parser
 
@@ -32,3 +34,15 @@ def test_every_commands_help_formats():
     assert len(commands) > 20
     for command in commands:
         assert command.format_help().startswith("usage: lilac "), command.prog
+
+
+def test_an_evaluation_on_worker_processes_ends_without_resource_tracker_warnings(synthetic_run: Path, tmp_path: Path):
+    """scikit-learn (imported by sentence-transformers) made every worker register a joblib/loky
+    semaphore that the resource tracker reported as leaked at exit; `lilac` switches joblib's
+    multiprocessing off, which it never uses."""
+    env = {key: value for key, value in os.environ.items() if key != "JOBLIB_MULTIPROCESSING"}
+    args = ["eval", "--runs", str(synthetic_run), "--methods", "lilac", "--tasks", "pick-banana", "--episodes", "2"]
+    args += ["--users", "population", "--workers", "2", "--out", str(tmp_path / "results")]
+    result = subprocess.run([sys.executable, "-m", "lilac_robot.cli", *args], capture_output=True, text=True, env=env, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "resource_tracker" not in result.stderr, result.stderr[-2000:]

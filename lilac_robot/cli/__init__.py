@@ -24,6 +24,10 @@ def _configure_environment() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+    # sentence-transformers imports scikit-learn, whose joblib registers a loky semaphore in every
+    # process that the resource tracker then reports as leaked at exit; lilac-robot never uses
+    # joblib's processes (its workers come from `processes`), so joblib's multiprocessing stays off.
+    os.environ.setdefault("JOBLIB_MULTIPROCESSING", "0")
 
 
 def build_parser() -> argparse.ArgumentParser:

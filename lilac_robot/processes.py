@@ -49,16 +49,21 @@ def _start_worker(initializer: Callable[..., None], initargs: tuple[Any, ...]) -
 
 @contextlib.contextmanager
 def worker_pool(workers: int, *, initializer: Callable[..., None], initargs: tuple[Any, ...] = ()) -> Iterator[multiprocessing.pool.Pool]:
-    """A pool of `workers` spawned processes (see the module docstring), terminated on leaving."""
+    """A pool of `workers` spawned processes (see the module docstring): on leaving, its workers finish
+    and exit; on an exception (Ctrl-C, a consumer that stops early) they are terminated at once.
+    Terminating workers that were already exiting lost their semaphores' unregistration, which the
+    resource tracker then reported as leaked."""
     context = multiprocessing.get_context("spawn")
     with single_threaded_children():
         pool = context.Pool(max(1, workers), initializer=_start_worker, initargs=(initializer, initargs))
     try:
         yield pool
-        pool.close()
-    finally:
+    except BaseException:
         pool.terminate()
         pool.join()
+        raise
+    pool.close()
+    pool.join()
 
 
 def ordered_map(
